@@ -1,0 +1,1 @@
+"""Co-simulation glue: scenarios, SUMO adapter, zenoh bus, agents, orchestrator, recorder, CLI."""
