@@ -1,0 +1,103 @@
+"""Parameters of the hybrid automaton, validated against the constraints the paper states.
+
+Defaults and the reason for each are in ``docs/parameters.md``. All values are SI.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Literal
+
+EMERGENCY_VARIANTS = ("paper", "stopping")
+"""``"paper"``: Delta E as printed; ``"stopping"``: the corrected stopping-distance term."""
+
+DELTA_MAX_M = 500.0
+"""Largest gap of interest, the upper bound of x1 in Sigma (paper, eq. for Sigma), m."""
+
+
+def _require(ok: bool, field: str, value: object, constraint: str) -> None:
+    if not ok:
+        raise ValueError(f"{field} = {value!r} violates {constraint}")
+
+
+def _finite(name: str, value: object) -> None:
+    _require(
+        isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value),
+        name, value, "must be a finite number",
+    )
+
+
+@dataclass(frozen=True)
+class AutomatonParams:
+    """Parameters of the automaton H_{n+1} (one vehicle; all vehicles are identical).
+
+    Attributes:
+        a_max: bound on |u| and |d|, m/s^2.
+        v_max: speed bound, m/s.
+        v_des: desired speed (the paper sets v_des = v_max), m/s.
+        length: L, length of the vehicle ahead, m.
+        min_gap: L0, minimum distance; s_n = L + L0, m.
+        lam: lambda > 1, softer braking a_max/lambda in T_S.
+        c_r: risky-distance factor (dimensionless), > 0.
+        c_s: safe-distance factor (dimensionless), >= c_r.
+        c_c: approaching-distance factor, m/sqrt(m/s).
+        t_d: T_D, interaction time headway, s.
+        g: G, distance in the law g2, m; G - x1 > 0 on all of Dom(q2).
+        alpha1: gain of g1 (free driving), 1/s.
+        alpha2: gain of g2 (following I), dimensionless.
+        alpha4: gain of g4 (closing in), dimensionless.
+        eps: epsilon, minimum closing-in deceleration, 0 < eps < a_max/lam, m/s^2.
+        emergency: ``"paper"`` (Delta E as printed, the default, for reproduction) or
+            ``"stopping"`` (the 1/2 a_max T_E^2 term replaced by (v_f^2 - v_l^2)/(2 a_max)).
+    """
+
+    a_max: float = 3.0
+    v_max: float = 36.0
+    v_des: float = 36.0
+    length: float = 5.0
+    min_gap: float = 2.5
+    lam: float = 2.0
+    c_r: float = 0.1
+    c_s: float = 0.1
+    c_c: float = 15.0
+    t_d: float = 4.0
+    g: float = 500.0
+    alpha1: float = 0.3
+    alpha2: float = 0.2
+    alpha4: float = 1.0
+    eps: float = 0.2
+    emergency: Literal["paper", "stopping"] = "paper"
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            if f.name != "emergency":
+                _finite(f.name, getattr(self, f.name))
+        _require(self.emergency in EMERGENCY_VARIANTS, "emergency", self.emergency,
+                 f"one of {EMERGENCY_VARIANTS}")
+        for name in ("a_max", "v_max", "length", "t_d", "alpha1", "alpha2", "alpha4"):
+            _require(getattr(self, name) > 0, name, getattr(self, name), f"{name} > 0")
+        _require(self.min_gap >= 0, "min_gap", self.min_gap, "min_gap >= 0")
+        _require(0 < self.v_des <= self.v_max, "v_des", self.v_des,
+                 f"0 < v_des <= v_max = {self.v_max}")
+        _require(self.lam > 1, "lam", self.lam, "lam > 1")
+        _require(self.c_r > 0, "c_r", self.c_r, "c_r > 0")
+        _require(self.c_s >= self.c_r, "c_s", self.c_s, f"c_s >= c_r = {self.c_r}")
+        _require(self.c_c >= 0, "c_c", self.c_c, "c_c >= 0")
+        _require(0 < self.eps < self.a_max / self.lam, "eps", self.eps,
+                 f"0 < eps < a_max/lam = {self.a_max / self.lam:g}")
+        self.check_g(alpha_t_max=1.0)
+
+    @property
+    def s_n(self) -> float:
+        """Collision distance s_n = L + L0, m."""
+        return self.length + self.min_gap
+
+    def check_g(self, alpha_t_max: float) -> None:
+        """Require G - x1 > 0 on Dom(q2) for every alpha_T up to ``alpha_t_max``.
+
+        Dom(q2) lies below Delta D' = s_n + alpha_T T_D v_f, and v_f <= v_max.
+        """
+        largest = self.s_n + alpha_t_max * self.t_d * self.v_max
+        _require(self.g > largest, "g", self.g,
+                 f"G > largest gap in Dom(q2) = s_n + alpha_t_max*t_d*v_max = {largest:g} m "
+                 f"(alpha_t_max = {alpha_t_max:g})")
