@@ -1,0 +1,98 @@
+"""WAVE Short Messages (IEEE 1609.3-2016, WSMP version 3) and their header size on the air.
+
+Header layout (80211p-reference.md §5.1-5.2, Wireshark ``packet-wsmp.c``): WSMP-N-Header
+(1 octet: subtype, option indicator, version 3), optional N-header extension elements (a count
+plus channel number, data rate and transmit power used, 3 octets each), TPID (1 octet),
+PSID p-encoded in 1-4 octets, WSM length in 1-2 octets (length/count encoding, §8.1.3).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+WSMP_VERSION = 3
+PSID_MAX = 0x10204080 - 1
+"""Largest PSID with the 4-octet p-encoding (270 549 119)."""
+PSID_BSM = 0x20
+"""PSID of V2V safety and awareness (SAE J2735 BSM)."""
+WSM_MAX_LENGTH_BYTES = 1400
+"""Default WsmMaxLength, header included (IEEE 1609.3 MIB default as implemented; §5.4)."""
+EXTENSION_ELEMENT_BYTES = 3
+"""Element ID + length + 1-octet value (channel number 15, data rate 16, tx power used 4)."""
+SERIAL_MODULUS = 1 << 16
+
+
+class WsmTooLong(ValueError):
+    """A WSM whose header plus data exceeds WsmMaxLength."""
+
+
+def psid_length(psid: int) -> int:
+    """Octets of the p-encoded PSID (1609.12): 1 up to 0x7F, 2 up to 0x407F, 3, then 4."""
+    if not 0 <= psid <= PSID_MAX:
+        raise ValueError(f"PSID {psid} outside 0..{PSID_MAX}")
+    for octets, limit in ((1, 0x80), (2, 0x4080), (3, 0x204080)):
+        if psid < limit:
+            return octets
+    return 4
+
+
+def count_length(value: int) -> int:
+    """Octets of the 1609.3 length/count encoding: 1 for 0-127, 2 for 128-16383."""
+    if not 0 <= value <= 0x3FFF:
+        raise ValueError(f"length {value} outside 0..16383")
+    return 1 if value < 0x80 else 2
+
+
+def header_bytes(psid: int, payload_bytes: int, extensions: bool = False) -> int:
+    """Size of the WSMP-N and -T headers, octets (4 minimum, 18 maximum)."""
+    n_header = 1 + (1 + 3 * EXTENSION_ELEMENT_BYTES if extensions else 0)
+    return n_header + 1 + psid_length(psid) + count_length(payload_bytes)
+
+
+@dataclass(frozen=True)
+class Wsm:
+    """One WAVE Short Message; sizes in octets, time in s, power in dBm."""
+
+    source: int
+    serial: int
+    generated_s: float
+    payload_bytes: int
+    psid: int = PSID_BSM
+    channel: int = 178
+    data_rate_mbps: float = 6.0
+    tx_power_dbm: float = 20.0
+    hop_count: int = 0
+    extensions: bool = False
+    max_length_bytes: int = WSM_MAX_LENGTH_BYTES
+
+    def __post_init__(self):
+        if self.payload_bytes < 0:
+            raise ValueError(f"payload_bytes must be >= 0, not {self.payload_bytes}")
+        total = self.header_bytes + self.payload_bytes
+        if total > self.max_length_bytes:
+            raise WsmTooLong(
+                f"WSM of {self.payload_bytes} payload octets + {self.header_bytes} header octets = "
+                f"{total} exceeds WsmMaxLength {self.max_length_bytes}"
+            )
+
+    @property
+    def header_bytes(self) -> int:
+        return header_bytes(self.psid, self.payload_bytes, self.extensions)
+
+    @property
+    def wire_bytes(self) -> int:
+        """WSMP header plus data: the MSDU handed to LLC/SNAP."""
+        return self.header_bytes + self.payload_bytes
+
+
+@dataclass
+class SerialCounter:
+    """Per-source WSM serial numbers, wrapping at ``modulus``; one per simulation (no globals)."""
+
+    modulus: int = SERIAL_MODULUS
+    _next: dict = field(default_factory=dict)
+
+    def next(self, source: int) -> int:
+        serial = self._next.get(source, 0)
+        self._next[source] = (serial + 1) % self.modulus
+        return serial
