@@ -104,5 +104,5 @@ class Vdt:
         self._b = p.gamma * v_n * ((diff > 0) - (diff < 0)) if n_ahead else 0.0
         if not p.enabled or n_ahead == 0:
             return VdtSample(1.0, v_n, self.z)
-        z_sat = min(max(self.z, p.alpha_t_0 - 1.0), p.alpha_t_max - 1.0)
-        return VdtSample(1.0 + z_sat, v_n, self.z)
+        # 1 + sat(z), clipped on alpha_T itself so that the bounds are exact floats
+        return VdtSample(min(max(1.0 + self.z, p.alpha_t_0), p.alpha_t_max), v_n, self.z)
