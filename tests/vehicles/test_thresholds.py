@@ -85,3 +85,25 @@ def test_arrays_broadcast_and_match_scalars():
     for i, j in [(0, 0), (5, 2), (39, 1)]:
         su, sm = control(float(x1[i, j]), float(x2[i, 0]), float(x3[j]), P, float(alpha[i, j]))
         assert (su, int(sm)) == (approx(u[i, j]), mode[i, j])
+
+
+# parameters that keep every factor distinct: a_max 2, lambda 3, c_r 0.1, c_s 0.3, c_c 10, T_D 3
+Q = AutomatonParams(a_max=2.0, lam=3.0, c_r=0.1, c_s=0.3, c_c=10.0, t_d=3.0, eps=0.1, alpha4=0.5)
+
+
+def test_distinct_factors_leader_faster():
+    # x2 = +2, x3 = 20: v_f = 18, T_R = 9 s, T_S = 27 s
+    t = thresholds(0.0, 2.0, 20.0, Q)
+    assert t == (approx(7.5), approx(7.5 + 0.1 * 9 * 20), approx(7.5 + 0.3 * 27 * 20),
+                 approx(169.5), approx(169.5))
+
+
+def test_distinct_factors_follower_faster():
+    # x2 = -4, x3 = 20: v_f = 24, T_R = 12 s, T_S = 36 s, x2^2/(2 a_max) = 4
+    t = thresholds(0.0, -4.0, 20.0, Q, alpha_t=1.5)
+    assert t == (approx(11.5), approx(11.5 + 0.1 * 18 * 20), approx(11.5 + 0.3 * 54 * 20),
+                 approx(7.5 + 1.5 * 3 * 24), approx(7.5 + 0.3 * 54 * 20 + 20))
+    # g4 with the printed denominator x1 + s_n + c_s lambda x3^2 / a_max (not scaled by alpha_T)
+    u, mode = control(100.0, -4.0, 20.0, Q, alpha_t=1.5)
+    assert mode is Mode.Q4
+    assert u == approx(-0.5 * 176 / (2 * (100 + 7.5 + 0.3 * 3 * 400 / 2)))

@@ -1,0 +1,4 @@
+"""PNG figures (matplotlib, Agg backend: no display needed)."""
+import matplotlib
+
+matplotlib.use("Agg")
