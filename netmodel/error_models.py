@@ -88,8 +88,9 @@ class NistErrorModel:
     def log_success(self, sinr, nbits, r: OfdmRate):
         """ln P(``nbits`` bits at rate ``r`` all correct) at linear ``sinr``; vectorised."""
         pe = coded_error_bound(uncoded_ber(sinr, r.modulation), r.code_rate)
-        with np.errstate(divide="ignore"):
-            return np.asarray(nbits, dtype=float) * np.log1p(-pe)
+        nbits = np.asarray(nbits, dtype=float)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(nbits > 0, nbits * np.log1p(-pe), 0.0)
 
 
 UBLOX_THRESHOLDS_DB = {3.0: 4.1, 4.5: 5.6, 6.0: 6.5, 9.0: 9.0, 12.0: 11.7, 18.0: 15.5, 24.0: 19.9, 27.0: 22.0}
@@ -107,3 +108,12 @@ class ThresholdErrorModel:
         ok = 10.0 * np.log10(np.maximum(g, 1e-300)) >= self.thresholds_db[r.mbps]
         ok = ok | (np.asarray(nbits) == 0)
         return np.where(ok, 0.0, -np.inf)
+
+
+def error_model_from_config(radio):
+    """The error model of a ``RadioConfig``."""
+    if radio.error_model == "nist":
+        return NistErrorModel()
+    if radio.sinr_threshold_db is None:
+        return ThresholdErrorModel()
+    return ThresholdErrorModel({mbps: radio.sinr_threshold_db for mbps in UBLOX_THRESHOLDS_DB})

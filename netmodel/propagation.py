@@ -158,3 +158,28 @@ class NakagamiFading:
 def rx_power_dbm(tx_power_dbm, path_loss, distance_m):
     """Mean received power in dBm for a path-loss model (anything with ``loss_db``)."""
     return np.asarray(tx_power_dbm, dtype=float) - path_loss.loss_db(distance_m)
+
+
+def path_loss_from_config(p, frequency_hz: float):
+    """The path-loss model of a ``PropagationConfig`` at carrier ``frequency_hz``."""
+    h = p.antenna_height_m
+    if p.model == "friis":
+        return Friis(frequency_hz, p.system_loss_db)
+    if p.model == "log-distance":
+        return LogDistance(p.exponent, p.reference_distance_m, p.reference_loss_db)
+    if p.model == "three-log-distance":
+        return ThreeLogDistance(p.three_log_distances_m, p.three_log_exponents, p.reference_loss_db)
+    if p.model == "two-ray-ground":
+        return TwoRayGround(frequency_hz, h, h, p.system_loss_db)
+    if p.model == "two-ray-interference":
+        return TwoRayInterference(frequency_hz, p.eps_r, h, h)
+    if p.model == "disk":
+        return Disk(p.range_m)
+    raise ValueError(f"unknown propagation model {p.model!r}")
+
+
+def fading_from_config(p):
+    """The ``NakagamiFading`` of a ``PropagationConfig``, or None without fading."""
+    if p.fading == "none":
+        return None
+    return NakagamiFading(*p.nakagami_distances_m, *p.nakagami_m)

@@ -1,0 +1,65 @@
+"""The radio channel: which nodes a transmission reaches and at what power (vectorised).
+
+Nodes sit at 2-D positions (m) with one antenna height; a transmission reaches every node
+whose (faded) power is at least the receiver sensitivity. Candidates are culled first by the
+distance beyond which even a ``fade_margin_db`` fade stays below the sensitivity.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .propagation import Disk, NakagamiFading
+
+FADE_MARGIN_DB = 15.0
+"""Fading gain above the mean ignored when culling (P < 1e-4 for Nakagami m >= 0.75)."""
+
+
+class Channel:
+    """Link budgets from one sender to all nodes; caches per-sender candidates for fixed positions."""
+
+    def __init__(self, positions_m, path_loss, fading: NakagamiFading | None, sensitivity_dbm: float,
+                 max_tx_power_dbm: float):
+        self.path_loss = path_loss
+        self.fading = fading
+        self.sensitivity_dbm = sensitivity_dbm
+        self.reach_m = self._reach_m(max_tx_power_dbm)
+        self.set_positions(positions_m)
+
+    def _reach_m(self, tx_power_dbm: float) -> float:
+        if isinstance(self.path_loss, Disk):
+            return self.path_loss.range_m
+        margin = FADE_MARGIN_DB if self.fading is not None else 0.0
+        d = np.geomspace(0.1, 1e5, 20001)
+        ok = tx_power_dbm - self.path_loss.loss_db(d) + margin >= self.sensitivity_dbm
+        return float(d[np.nonzero(ok)[0][-1] + 1]) if ok.any() and not ok[-1] else float(d[-1])
+
+    def set_positions(self, positions_m) -> None:
+        """Move the nodes (array of shape (n, 2), m); clears the per-sender cache."""
+        self.positions_m = np.asarray(positions_m, dtype=float).reshape(-1, 2)
+        self._cache: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    @property
+    def n(self) -> int:
+        return len(self.positions_m)
+
+    def candidates(self, sender: int):
+        """(indices, distances in m, path loss in dB) of the nodes within reach of ``sender``."""
+        hit = self._cache.get(sender)
+        if hit is None:
+            d = np.hypot(*(self.positions_m - self.positions_m[sender]).T)
+            idx = np.nonzero(d <= self.reach_m)[0]
+            idx = idx[idx != sender]
+            hit = (idx, d[idx], self.path_loss.loss_db(d[idx]))
+            self._cache[sender] = hit
+        return hit
+
+    def links(self, sender: int, tx_power_dbm: float, rng: np.random.Generator):
+        """Receivers of one transmission: (indices, rx power dBm, distances m) above sensitivity,
+        and (indices, rx power dBm) of the candidates that fell below it."""
+        idx, dist, loss = self.candidates(sender)
+        rx_dbm = tx_power_dbm - loss
+        if self.fading is not None:
+            rx_dbm = self.fading.sample_rx_dbm(rng, rx_dbm, dist)
+        ok = rx_dbm >= self.sensitivity_dbm
+        return idx[ok], rx_dbm[ok], dist[ok], idx[~ok], rx_dbm[~ok]

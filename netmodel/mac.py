@@ -1,0 +1,232 @@
+"""EDCA channel access for broadcast WSMs (IEEE 802.11 OCB), one station per node.
+
+Timing rules as in ns-3 3.44 ``ChannelAccessManager`` / ``Txop`` (read from its source):
+
+* the medium is busy while the node transmits, receives or senses CCA busy; access is granted
+  AIFS = SIFS + AIFSN·slot after the last busy end (EIFS = SIFS + ACK time + AIFS after a
+  frame received in error), EDCA operations happen on slot boundaries counted from there;
+* a frame reaching an empty AC with no backoff pending on an idle medium is sent at the next
+  slot boundary; otherwise a backoff U{0..CW} is drawn per frame and counted down only over idle
+  slots (frozen while busy, resumed after AIFS);
+* broadcast: no ACK, no retry, no CW doubling; CW is reset and a post-transmission backoff drawn
+  after every frame; two ACs of a station whose backoffs end in the same slot collide
+  internally: the higher AC sends, the lower doubles its CW and draws a new backoff
+  (IEEE 802.11-2016 §10.22.2.4);
+* bounded queues per AC; a frame older than ``queue_max_delay_s`` is dropped when dequeued.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from .trace import Kind, Reason
+
+SLOT_S = 13e-6
+SIFS_S = 32e-6
+ACK_TX_S = 88e-6
+"""EstimatedAckTxTime at 10 MHz (14-octet ACK at 3 Mb/s), used by EIFS."""
+EIFS_NO_DIFS_S = SIFS_S + ACK_TX_S
+
+AC_ORDER = ("AC_VO", "AC_VI", "AC_BE", "AC_BK")
+"""Access categories from the highest priority down."""
+
+EDCA = {
+    "standard": {"AC_BK": (9, 15, 1023), "AC_BE": (6, 15, 1023), "AC_VI": (3, 7, 15), "AC_VO": (2, 3, 7)},
+    "ns3-3.44": {"AC_BK": (7, 15, 1023), "AC_BE": (3, 15, 1023), "AC_VI": (2, 7, 15), "AC_VO": (2, 3, 7)},
+}
+"""(AIFSN, CWmin, CWmax) per AC: the OCB set of IEEE 802.11p (80211p-reference.md §3.2), and the
+QoS ad hoc set ns-3 3.44 uses for ``WIFI_STANDARD_80211p`` (its ``OcbWifiMac`` was removed)."""
+
+_EPS = 1e-12
+
+
+@dataclass
+class Pending:
+    """A WSM waiting in an AC queue."""
+
+    wsm: object
+    psdu_bytes: int
+    enqueued_s: float
+
+
+class AccessCategory:
+    """One EDCA function: queue, contention window and backoff counter."""
+
+    def __init__(self, name, aifsn, cw_min, cw_max, capacity):
+        self.name, self.aifsn, self.cw_min, self.cw_max = name, aifsn, cw_min, cw_max
+        self.capacity = capacity
+        self.cw = cw_min
+        self.slots = 0
+        self.backoff_start = 0.0
+        self.requested = False
+        self.granted = False
+        self.queue: deque[Pending] = deque()
+
+
+class Station:
+    """The EDCA MAC of one node; reads the medium state of its node from the PhyLayer arrays."""
+
+    def __init__(self, node, mac: "Mac"):
+        self.node, self.mac = node, mac
+        self.acs = {name: AccessCategory(name, *mac.edca[name], mac.capacity) for name in AC_ORDER}
+        self._timer_at = None
+        self._timer_token = 0
+        for ac in self.acs.values():
+            self._draw_backoff(ac)
+
+    # -- medium ----------------------------------------------------------------------------
+    def _grant_start(self):
+        phy, n, now = self.mac.phy, self.node, self.mac.env.now
+        rx = phy.rx_end[n]
+        if rx <= now and not phy.rx_ok[n]:
+            rx += EIFS_NO_DIFS_S
+        return max(rx, phy.cca_end[n], phy.tx_end[n]) + SIFS_S
+
+    def _busy(self):
+        phy, n, now = self.mac.phy, self.node, self.mac.env.now
+        return phy.rx_end[n] > now or phy.tx_end[n] > now or phy.cca_end[n] > now
+
+    def _backoff_start(self, ac, grant):
+        return max(ac.backoff_start, grant + ac.aifsn * SLOT_S)
+
+    def _backoff_end(self, ac, grant):
+        return self._backoff_start(ac, grant) + ac.slots * SLOT_S
+
+    def update_backoff(self):
+        """Count down the idle slots elapsed so far (ns-3 ``UpdateBackoff``)."""
+        now, grant = self.mac.env.now, self._grant_start()
+        for ac in self.acs.values():
+            start = self._backoff_start(ac, grant)
+            if start <= now + _EPS:
+                n = min(int((now - start) / SLOT_S + 1e-6) + 1, ac.slots)
+                ac.slots -= n
+                ac.backoff_start = start + n * SLOT_S
+        self._refresh_pending()
+
+    def _refresh_pending(self):
+        self.mac.pending[self.node] = any(ac.slots > 0 or ac.requested for ac in self.acs.values())
+
+    def _draw_backoff(self, ac):
+        ac.slots = int(self.mac.rng.integers(0, ac.cw + 1))
+        ac.backoff_start = self.mac.env.now
+        self._refresh_pending()
+
+    # -- access ----------------------------------------------------------------------------
+    def enqueue(self, ac_name, wsm, psdu_bytes):
+        ac, env, trace = self.acs[ac_name], self.mac.env, self.mac.trace
+        if len(ac.queue) >= ac.capacity:
+            trace.event(Kind.QUEUE_DROP, env.now, self.node, wsm.source, wsm.serial, reason=Reason.QUEUE_FULL)
+            return
+        had_frames = bool(ac.queue)
+        ac.queue.append(Pending(wsm, psdu_bytes, env.now))
+        trace.event(Kind.ENQUEUED, env.now, self.node, wsm.source, wsm.serial)
+        if ac.requested or ac.granted:
+            return
+        self.update_backoff()
+        if not had_frames and ac.slots == 0:
+            if self._busy():
+                self._draw_backoff(ac)
+            else:
+                ac.backoff_start = env.now
+        self._request(ac)
+
+    def _request(self, ac):
+        grant = self._grant_start() + ac.aifsn * SLOT_S
+        if ac.backoff_start > grant:  # align a recent backoff start to the next slot boundary
+            ac.backoff_start = grant + (int((ac.backoff_start - grant) / SLOT_S + 1e-6) + 1) * SLOT_S
+        self.update_backoff()
+        ac.requested = True
+        self._refresh_pending()
+        self._grant()
+        self._restart_timer()
+
+    def _grant(self):
+        now, grant = self.mac.env.now, self._grant_start()
+        ready = [ac for ac in self.acs.values() if ac.requested and self._backoff_end(ac, grant) <= now + _EPS]
+        while ready:
+            winner = ready.pop(0)
+            pending = self._dequeue(winner)
+            if pending is None:
+                winner.requested = False
+                winner.backoff_start = now
+                self._refresh_pending()
+                continue
+            winner.requested, winner.granted = False, True
+            for loser in ready:  # internal collision
+                loser.requested = False
+                loser.cw = min(2 * (loser.cw + 1) - 1, loser.cw_max)
+                self._draw_backoff(loser)
+            self.mac.transmit(self.node, pending)
+            for loser in ready:
+                self._request(loser)
+            return
+
+    def _dequeue(self, ac):
+        now, trace = self.mac.env.now, self.mac.trace
+        while ac.queue:
+            p = ac.queue.popleft()
+            if now - p.enqueued_s <= self.mac.max_delay_s:
+                return p
+            trace.event(Kind.QUEUE_DROP, now, self.node, p.wsm.source, p.wsm.serial, reason=Reason.EXPIRED)
+        return None
+
+    def _restart_timer(self):
+        now, grant = self.mac.env.now, self._grant_start()
+        ends = [self._backoff_end(ac, grant) for ac in self.acs.values() if ac.requested]
+        ends = [e for e in ends if e > now + _EPS]
+        if not ends:
+            return
+        when = min(ends)
+        if self._timer_at is not None and now < self._timer_at <= when + _EPS:
+            return
+        self._timer_at = when
+        self._timer_token += 1
+        token = self._timer_token
+        ev = self.mac.env.timeout(when - now)
+        ev.callbacks.append(lambda _ev: self._timeout(token))
+
+    def _timeout(self, token):
+        if token != self._timer_token:
+            return
+        self._timer_at = None
+        self.update_backoff()
+        self._grant()
+        self._restart_timer()
+
+    def tx_ended(self):
+        """Channel released after a broadcast: reset CW, post-transmission backoff, next frame."""
+        for ac in self.acs.values():
+            if ac.granted:
+                ac.granted = False
+                ac.cw = ac.cw_min
+                self._draw_backoff(ac)
+                if ac.queue:
+                    self._request(ac)
+
+
+class Mac:
+    """The stations of all nodes, with the interface the PhyLayer calls back."""
+
+    def __init__(self, env, n, mac_config, profile, phy, trace, rng, transmit, deliver):
+        self.env, self.phy, self.trace, self.rng = env, phy, trace, rng
+        self.edca = EDCA[profile]
+        self.capacity = mac_config.queue_capacity
+        self.max_delay_s = mac_config.queue_max_delay_s
+        self.eifs = mac_config.eifs
+        self.transmit = transmit  # (node, Pending) -> None
+        self.deliver = deliver  # (nodes, frame) -> None
+        self.pending = np.zeros(n, bool)
+        self.stations = [Station(i, self) for i in range(n)]
+
+    def update_backoff(self, nodes):
+        for i in nodes:
+            self.stations[i].update_backoff()
+
+    def tx_ended(self, node):
+        self.stations[node].tx_ended()
+
+    def received(self, nodes, frame):
+        self.deliver(nodes, frame)

@@ -1,0 +1,97 @@
+"""A simulated 802.11p/WSMP network on a SimPy environment: channel, PHYs, EDCA MACs, trace.
+
+Usage::
+
+    env = simpy.Environment()
+    net = Network(env, NetworkConfig.from_dict(table), positions_m, seed=1)
+    net.send(node=0, payload_bytes=300)           # a WSM generated now
+    env.run(until=1.0)
+    net.trace.write_parquet("messages.parquet")
+
+Randomness comes from one ``numpy.random.Generator`` per network (``seed`` or ``rng``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import airtime, frames
+from .channel import Channel
+from .config import NetworkConfig
+from .mac import Mac
+from .phy import PhyLayer, PhyParams
+from .propagation import Disk, fading_from_config, path_loss_from_config
+from .trace import Kind, Reason, Trace
+from .wsmp import PSID_BSM, SerialCounter, Wsm
+
+
+class Network:
+    """Nodes at 2-D positions (m) sharing one 802.11p channel."""
+
+    def __init__(self, env, config: NetworkConfig, positions_m, seed=None, rng=None, trace: Trace | None = None,
+                 on_deliver=None, busy_window_s=(0.0, np.inf)):
+        self.env, self.config = env, config
+        self.rng = rng if rng is not None else np.random.default_rng(seed)
+        self.trace = trace if trace is not None else Trace()
+        self.on_deliver = on_deliver  # (node, wsm, time_s) for every WSM delivered
+        radio = config.radio
+        self.rate = airtime.rate(radio.data_rate_mbps)
+        path_loss = path_loss_from_config(config.propagation, radio.frequency_hz)
+        self.channel = Channel(positions_m, path_loss, fading_from_config(config.propagation),
+                               radio.rx_sensitivity_dbm, radio.tx_power_dbm)
+        n = self.channel.n
+        self.phy = PhyLayer(env, n, PhyParams.from_config(radio), self.trace, self.rng,
+                            busy_window_s, ideal=isinstance(path_loss, Disk))
+        self.mac = Mac(env, n, config.mac, config.profile, self.phy, self.trace, self.rng,
+                       self._transmit, self._deliver)
+        self.phy.mac = self.mac
+        self.serials = SerialCounter()
+
+    @property
+    def n(self) -> int:
+        return self.channel.n
+
+    def set_positions(self, positions_m) -> None:
+        """Move the nodes; the number of nodes is fixed."""
+        if len(np.asarray(positions_m).reshape(-1, 2)) != self.n:
+            raise ValueError(f"expected positions of {self.n} nodes")
+        self.channel.set_positions(positions_m)
+
+    def send(self, node: int, payload_bytes: int, psid: int = PSID_BSM, hop_count: int = 0,
+             generated_s: float | None = None, access_category: str | None = None) -> Wsm:
+        """Generate a WSM at ``node`` now and queue it for broadcast; returns the WSM."""
+        radio, mac = self.config.radio, self.config.mac
+        wsm = Wsm(source=node, serial=self.serials.next(node),
+                  generated_s=self.env.now if generated_s is None else generated_s,
+                  payload_bytes=payload_bytes, psid=psid, channel=radio.channel,
+                  data_rate_mbps=radio.data_rate_mbps, tx_power_dbm=radio.tx_power_dbm, hop_count=hop_count)
+        self.trace.event(Kind.GENERATED, self.env.now, node, node, wsm.serial)
+        msdu = wsm.wire_bytes if mac.wsmp_header else wsm.payload_bytes
+        self.mac.stations[node].enqueue(access_category or mac.access_category, wsm, frames.psdu_bytes(msdu))
+        return wsm
+
+    def _transmit(self, node, pending):
+        wsm, now = pending.wsm, self.env.now
+        idx, rx_dbm, _dist, weak_idx, weak_dbm = self.channel.links(node, wsm.tx_power_dbm, self.rng)
+        self.trace.event(Kind.TX_START, now, node, wsm.source, wsm.serial, delay_s=now - pending.enqueued_s)
+        if weak_idx.size:
+            self.trace.events(Kind.RX_FAILED, now, weak_idx, wsm.source, wsm.serial, weak_dbm,
+                              reason=Reason.BELOW_SENSITIVITY)
+        fr = self.phy.transmit(node, wsm, self.rate, pending.psdu_bytes, (idx, rx_dbm))
+        self.env.process(self._tx_end_trace(fr))
+
+    def _tx_end_trace(self, fr):
+        yield self.env.timeout(fr.end_s - self.env.now)
+        self.trace.event(Kind.TX_END, self.env.now, fr.sender, fr.wsm.source, fr.wsm.serial)
+
+    def _deliver(self, nodes, fr):
+        now, wsm = self.env.now, fr.wsm
+        self.trace.events(Kind.DELIVERED, now, nodes, wsm.source, wsm.serial, delay_s=now - wsm.generated_s)
+        if self.on_deliver is not None:
+            for node in nodes:
+                self.on_deliver(int(node), wsm, now)
+
+    def busy_ratio(self):
+        """Per-node (RX + CCA busy, including own TX) shares of the busy window, up to now."""
+        self.phy.finish()
+        return self.phy.busy_ratio()

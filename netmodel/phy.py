@@ -1,0 +1,383 @@
+"""PHY reception of IEEE 802.11p frames, vectorised over receivers.
+
+The state machine follows ns-3 3.44 (``phy-entity.cc``, ``ofdm-phy.cc``, ``interference-helper.cc``,
+``wifi-phy-state-helper.cc``), read from its source, with its timing:
+
+* a frame below the receiver sensitivity is not seen at all (not even as interference);
+* an idle receiver (no frame locked) starts a preamble-detection window of 4 µs; a stronger
+  frame arriving inside the window takes it over; at the window end the frame is detected if
+  SINR >= ``preamble_snr_db`` and RSSI >= ``preamble_rssi_dbm`` (always, without preamble
+  detection) and the receiver locks onto it; frames arriving while a frame is locked (or while
+  transmitting) are interference only (half-duplex);
+* the SIGNAL field (8 µs after the 32 µs preamble, 3 Mb/s) and then the data field are decoded
+  chunk by chunk: every change of interference closes a chunk whose success probability comes
+  from the error model at that chunk's SINR; a failed SIGNAL aborts the reception;
+* the medium is busy (CCA) while a frame is locked, and while the energy of frames not locked
+  onto reaches the CCA threshold; the MAC sees busy ends through ``tx_end``, ``rx_end``,
+  ``cca_end`` and whether the last reception failed (EIFS), like ns-3's ChannelAccessManager.
+Propagation delay is neglected (< 1 µs per 300 m).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import airtime
+from .airtime import HEADER_S, PREAMBLE_S, SIGNAL_RATE, SIGNAL_S
+from .error_models import error_model_from_config
+from .noise import dbm_to_mw, thermal_noise_dbm
+from .trace import Kind, Reason, Trace
+
+
+@dataclass(frozen=True)
+class PhyParams:
+    """Receiver parameters derived from a ``RadioConfig`` (powers in mW where noted)."""
+
+    noise_mw: float
+    sensitivity_dbm: float
+    preamble_detection: bool
+    preamble_snr: float  # linear
+    preamble_rssi_dbm: float
+    window_s: float
+    cca_mw: float
+    error_model: object
+    rounding: str
+
+    @classmethod
+    def from_config(cls, radio) -> "PhyParams":
+        cca_dbm = radio.cca_ed_dbm if radio.cca_sensitivity_dbm is None else min(
+            radio.cca_sensitivity_dbm, radio.cca_ed_dbm)
+        return cls(
+            noise_mw=float(dbm_to_mw(thermal_noise_dbm(radio.bandwidth_hz, radio.noise_figure_db))),
+            sensitivity_dbm=radio.rx_sensitivity_dbm,
+            preamble_detection=radio.preamble_detection,
+            preamble_snr=10 ** (radio.preamble_snr_db / 10),
+            preamble_rssi_dbm=radio.preamble_rssi_dbm,
+            window_s=radio.preamble_detection_window_s,
+            cca_mw=float(dbm_to_mw(cca_dbm)),
+            error_model=error_model_from_config(radio),
+            rounding=radio.symbol_rounding,
+        )
+
+    def detected(self, rx_dbm, sinr):
+        """Whether the preamble is detected at the end of the detection window."""
+        if not self.preamble_detection:
+            return np.ones(np.shape(rx_dbm), bool)
+        return (np.asarray(sinr) >= self.preamble_snr) & (np.asarray(rx_dbm) >= self.preamble_rssi_dbm)
+
+    def chunk_log_success(self, sinr, header_s, payload_s, rate: airtime.OfdmRate):
+        """ln P(success) of the SIGNAL and data parts of one constant-SINR chunk."""
+        em = self.error_model
+        hdr = em.log_success(sinr, np.floor(header_s * SIGNAL_RATE.bits_per_s + 1e-6), SIGNAL_RATE)
+        pay = em.log_success(sinr, np.floor(payload_s * rate.bits_per_s + 1e-6), rate)
+        return hdr, pay
+
+    def lone_frame_success(self, rx_dbm, psdu_bytes: int, rate: airtime.OfdmRate):
+        """Probability that a frame received alone (no interference) at ``rx_dbm`` is decoded."""
+        rx_dbm = np.asarray(rx_dbm, dtype=float)
+        snr = dbm_to_mw(rx_dbm) / self.noise_mw
+        hdr, pay = self.chunk_log_success(snr, SIGNAL_S, airtime.data_field_s(psdu_bytes, rate, self.rounding), rate)
+        ok = (rx_dbm >= self.sensitivity_dbm) & self.detected(rx_dbm, snr)
+        return np.where(ok, np.exp(hdr + pay), 0.0)
+
+
+@dataclass
+class Frame:
+    """One PPDU on the air: a WSM from ``sender`` and its receivers (indices, powers)."""
+
+    id: int
+    sender: int
+    start_s: float
+    end_s: float
+    rate: airtime.OfdmRate
+    wsm: object
+    rx_idx: np.ndarray
+    rx_dbm: np.ndarray
+    rx_mw: np.ndarray
+    mw_at: np.ndarray  # dense power per node (mW), 0 where not received
+
+
+class PhyLayer:
+    """The PHYs of all nodes as arrays; frames are SimPy processes (start, window end, SIGNAL end, end).
+
+    ``mac`` must provide ``pending`` (bool array: node needs its backoff updated before a busy
+    start), ``update_backoff(nodes)``, ``tx_ended(node)`` and ``received(nodes, frame)``.
+    ``busy_window_s`` is the (start, end) over which busy time is accumulated.
+    """
+
+    def __init__(self, env, n: int, params: PhyParams, trace: Trace, rng: np.random.Generator,
+                 busy_window_s=(0.0, np.inf), ideal: bool = False):
+        self.env, self.n, self.p, self.trace, self.rng = env, n, params, trace, rng
+        self.ideal = ideal  # disk model: every frame in range is received unless transmitting
+        self.mac = None
+        self.active: dict[int, Frame] = {}
+        self._next_id = 0
+        f = lambda v: np.full(n, v, dtype=float)  # noqa: E731
+        i = lambda v: np.full(n, v, dtype=np.int64)  # noqa: E731
+        # MAC view of the medium (ns-3 ChannelAccessManager m_lastTxEnd, m_lastRx, m_lastBusyEnd)
+        self.tx_end, self.rx_end, self.cca_end = f(0.0), f(0.0), f(0.0)
+        self.rx_ok = np.ones(n, bool)
+        # received power of all frames on the air (mW) and their number
+        self.total_mw, self.n_on_air = f(0.0), i(0)
+        # preamble-detection window
+        self.det_frame, self.det_mw = i(-1), f(0.0)
+        # locked frame and its chunked success
+        self.lock_frame, self.lock_mw, self.lock_t0, self.lock_end = i(-1), f(0.0), f(0.0), f(0.0)
+        self.lock_rate = f(0.0)
+        self.hdr_log, self.pay_log, self.seg_t, self.seg_interf_mw = f(0.0), f(0.0), f(0.0), f(0.0)
+        # busy-time accounting: union of TX/RX/CCA intervals, and TX alone, inside busy_window_s
+        self.window = busy_window_s
+        self.busy_since, self.busy_until, self.busy_s, self.tx_s = f(0.0), f(0.0), f(0.0), f(0.0)
+
+    # -- medium state seen by the MAC --------------------------------------------------------
+    def _overlap(self, a, b):
+        w0, w1 = self.window
+        return np.maximum(0.0, np.minimum(b, w1) - np.maximum(a, w0))
+
+    def _busy(self, idx, until):
+        """Account [now, until) as busy time of nodes ``idx``."""
+        now = self.env.now
+        fresh = now >= self.busy_until[idx]
+        if fresh.any():
+            j = idx[fresh]
+            self.busy_s[j] += self._overlap(self.busy_since[j], self.busy_until[j])
+            self.busy_since[j] = now
+        self.busy_until[idx] = np.maximum(self.busy_until[idx], until)
+
+    def _notify_mac(self, idx):
+        pend = idx[self.mac.pending[idx]]
+        if pend.size:
+            self.mac.update_backoff(pend)
+
+    def _extend_cca(self, idx, until):
+        """CCA busy until ``until`` (array) where that is later than now."""
+        keep = until > self.env.now
+        idx, until = idx[keep], until[keep]
+        if idx.size:
+            self._notify_mac(idx)
+            self.cca_end[idx] = np.maximum(self.cca_end[idx], until)
+            self._busy(idx, until)
+
+    def _energy_busy_until(self, idx):
+        """Time until which the energy of all frames on the air at ``idx`` reaches the CCA level."""
+        now = self.env.now
+        frames = sorted(self.active.values(), key=lambda fr: fr.end_s)
+        if not frames or idx.size == 0:
+            return np.full(idx.size, now)
+        ends = np.array([fr.end_s for fr in frames])
+        mw = np.stack([fr.mw_at[idx] for fr in frames])  # frames x receivers
+        total = mw.sum(axis=0)
+        after = total - np.cumsum(mw, axis=0)  # energy left after each end
+        first_quiet = np.argmax(after < self.p.cca_mw, axis=0)
+        return np.where(total >= self.p.cca_mw, ends[first_quiet], now)
+
+    def _cca_from_energy(self, idx):
+        self._extend_cca(idx, self._energy_busy_until(idx))
+
+    # -- chunked SINR of locked frames ---------------------------------------------------------
+    def _close_chunks(self, idx):
+        """Close the constant-interference chunk [seg_t, now) of the frames locked at ``idx``."""
+        if idx.size == 0:
+            return
+        now = self.env.now
+        t0, end, seg = self.lock_t0[idx], self.lock_end[idx], self.seg_t[idx]
+        sinr = self.lock_mw[idx] / (self.p.noise_mw + self.seg_interf_mw[idx])
+        hdr_s = np.maximum(0.0, np.minimum(now, t0 + HEADER_S) - np.maximum(seg, t0 + PREAMBLE_S))
+        pay_s = np.maximum(0.0, np.minimum(now, end) - np.maximum(seg, t0 + HEADER_S))
+        rates = self.lock_rate[idx]
+        for mbps in np.unique(rates):
+            sel = rates == mbps
+            h, p = self.p.chunk_log_success(sinr[sel], hdr_s[sel], pay_s[sel], airtime.RATES[mbps])
+            self.hdr_log[idx[sel]] += h
+            self.pay_log[idx[sel]] += p
+        self.seg_t[idx] = now
+
+    def _interference_changed(self, idx):
+        """Power at ``idx`` changed: close chunks of the frames locked there (before the change)."""
+        locked = idx[self.lock_frame[idx] >= 0]
+        self._close_chunks(locked)
+        return locked
+
+    def _reset_interference(self, locked):
+        self.seg_interf_mw[locked] = np.maximum(self.total_mw[locked] - self.lock_mw[locked], 0.0)
+
+    def _sinr_db(self, fr: Frame, nodes):
+        """SINR of ``fr`` at ``nodes`` now (frame still counted in total_mw), dB."""
+        own = np.abs(fr.mw_at[nodes])
+        return 10 * np.log10(own / (self.p.noise_mw + np.maximum(self.total_mw[nodes] - own, 0.0)))
+
+    def _drop(self, fr: Frame, sel, reason: Reason):
+        """Trace rx_failed for the receivers ``sel`` (bool mask or indices into fr.rx_idx)."""
+        if self.trace.wants(Kind.RX_FAILED):
+            nodes = fr.rx_idx[sel]
+            self.trace.events(Kind.RX_FAILED, self.env.now, nodes, fr.sender, fr.wsm.serial,
+                              fr.rx_dbm[sel], self._sinr_db(fr, nodes), reason=reason)
+
+    # -- a frame on the air --------------------------------------------------------------------
+    def transmit(self, sender: int, wsm, rate: airtime.OfdmRate, psdu_bytes: int, links):
+        """Put a frame on the air now; ``links`` = (rx indices, rx dBm) from the Channel."""
+        now = self.env.now
+        duration = float(airtime.ppdu_duration_s(psdu_bytes, rate, self.p.rounding))
+        rx_idx, rx_dbm = links
+        mw = dbm_to_mw(rx_dbm)
+        mw_at = np.zeros(self.n)
+        mw_at[rx_idx] = mw
+        fr = Frame(self._next_id, sender, now, now + duration, rate, wsm, rx_idx, rx_dbm, mw, mw_at)
+        self._next_id += 1
+        s = np.array([sender])
+        self._abort_at_sender(s, fr)
+        self._notify_mac(s)
+        self.tx_end[sender] = fr.end_s
+        self.rx_ok[sender] = True
+        self._busy(s, fr.end_s)
+        self.tx_s[sender] += self._overlap(now, fr.end_s)
+        self.env.process(self._on_air(fr))
+        return fr
+
+    def _abort_at_sender(self, s, fr):
+        """A sender stops detecting or receiving when it starts to transmit."""
+        for frames, reason in ((self.det_frame, Reason.ABORTED_BY_TX), (self.lock_frame, Reason.ABORTED_BY_TX)):
+            other = frames[s[0]]
+            if other >= 0:
+                ofr = self.active[other]
+                self._drop(ofr, np.nonzero(ofr.rx_idx == s[0])[0], reason)
+                frames[s[0]] = -1
+        if self.ideal:
+            for ofr in self.active.values():
+                ofr.mw_at[s[0]] = -abs(ofr.mw_at[s[0]]) if ofr.mw_at[s[0]] else 0.0
+
+    def _on_air(self, fr: Frame):
+        self._start(fr)
+        if self.ideal:
+            yield self.env.timeout(fr.end_s - fr.start_s)
+            self._end_ideal(fr)
+            return
+        yield self.env.timeout(self.p.window_s)
+        self._end_window(fr)
+        yield self.env.timeout(fr.start_s + HEADER_S - self.env.now)
+        self._end_signal(fr)
+        yield self.env.timeout(fr.end_s - self.env.now)
+        self._end(fr)
+
+    def _start(self, fr: Frame):
+        now = self.env.now
+        self.active[fr.id] = fr
+        r, mw = fr.rx_idx, fr.rx_mw
+        if self.ideal:
+            transmitting = self.tx_end[r] > now
+            fr.mw_at[r[transmitting]] *= -1.0  # marks a receiver that cannot hear this frame
+            self._extend_cca(r, np.full(r.size, fr.end_s))
+            return
+        locked = self._interference_changed(r)
+        self.total_mw[r] += mw
+        self.n_on_air[r] += 1
+        self._reset_interference(locked)
+        tx = self.tx_end[r] > now
+        busy = ~tx & (self.lock_frame[r] >= 0)
+        detecting = ~tx & ~busy & (self.det_frame[r] >= 0)
+        stronger = detecting & (mw > self.det_mw[r])
+        for sel, reason in ((tx, Reason.TRANSMITTING), (busy, Reason.BUSY_RECEIVING),
+                            (detecting & ~stronger, Reason.BUSY_RECEIVING)):
+            if sel.any():
+                self._drop(fr, sel, reason)
+        if stronger.any():  # the weaker frame in the window loses it
+            for fid in np.unique(self.det_frame[r[stronger]]):
+                ofr = self.active[fid]
+                lost = np.isin(ofr.rx_idx, r[stronger & (self.det_frame[r] == fid)])
+                self._drop(ofr, lost, Reason.BUSY_RECEIVING)
+        start = (~tx & ~busy & ~detecting) | stronger
+        j = r[start]
+        self.det_frame[j], self.det_mw[j] = fr.id, mw[start]
+        # energy of a frame not locked onto may keep CCA busy after the current TX / SIGNAL field
+        not_rx = (tx | busy) & (self.rx_end[r] <= now)
+        if not_rx.any():
+            self._cca_from_energy(r[not_rx])
+
+    def _end_window(self, fr: Frame):
+        mine = self.det_frame[fr.rx_idx] == fr.id
+        if not mine.any():
+            return
+        j = fr.rx_idx[mine]
+        self.det_frame[j] = -1
+        mw = fr.rx_mw[mine]
+        sinr = mw / (self.p.noise_mw + np.maximum(self.total_mw[j] - mw, 0.0))
+        ok = self.p.detected(fr.rx_dbm[mine], sinr)
+        if (~ok).any():
+            self._drop(fr, np.nonzero(mine)[0][~ok], Reason.PREAMBLE_NOT_DETECTED)
+            self._cca_from_energy(j[~ok])
+        k = j[ok]
+        if k.size:
+            self.lock_frame[k], self.lock_mw[k], self.lock_t0[k], self.lock_end[k] = fr.id, mw[ok], fr.start_s, fr.end_s
+            self.lock_rate[k] = fr.rate.mbps
+            self.hdr_log[k] = self.pay_log[k] = 0.0
+            self.seg_t[k] = self.env.now
+            self._reset_interference(k)
+            self._extend_cca(k, np.full(k.size, fr.start_s + HEADER_S))
+
+    def _end_signal(self, fr: Frame):
+        mine = self.lock_frame[fr.rx_idx] == fr.id
+        if not mine.any():
+            return
+        j = fr.rx_idx[mine]
+        self._close_chunks(j)
+        ok = self.rng.random(j.size) < np.exp(self.hdr_log[j])
+        if (~ok).any():
+            self._drop(fr, np.nonzero(mine)[0][~ok], Reason.HEADER_ERROR)
+            self.lock_frame[j[~ok]] = -1
+            self._cca_from_energy(j[~ok])
+        k = j[ok]
+        if k.size:
+            self._notify_mac(k)
+            self.rx_end[k] = fr.end_s
+            self.rx_ok[k] = True
+            self._busy(k, np.full(k.size, fr.end_s))
+
+    def _end(self, fr: Frame):
+        del self.active[fr.id]
+        r, mw = fr.rx_idx, fr.rx_mw
+        locked = self._interference_changed(r)
+        mine = self.lock_frame[r] == fr.id
+        j = r[mine]
+        if j.size:
+            self.lock_frame[j] = -1
+            ok = self.rng.random(j.size) < np.exp(self.pay_log[j])
+            self.rx_ok[j] = ok | (not self.mac.eifs)
+            if (~ok).any():
+                self._drop(fr, np.nonzero(mine)[0][~ok], Reason.PAYLOAD_ERROR)
+            if ok.any():
+                self._delivered(fr, np.nonzero(mine)[0][ok])
+        self.total_mw[r] -= mw
+        self.n_on_air[r] -= 1
+        self.total_mw[r[self.n_on_air[r] == 0]] = 0.0
+        self._reset_interference(locked)
+        self._cca_from_energy(j)
+        self.mac.tx_ended(fr.sender)
+
+    def _end_ideal(self, fr: Frame):
+        del self.active[fr.id]
+        heard = fr.mw_at[fr.rx_idx] > 0
+        if (~heard).any():
+            self._drop(fr, ~heard, Reason.TRANSMITTING)
+        self._delivered(fr, np.nonzero(heard)[0])
+        self.mac.tx_ended(fr.sender)
+
+    def _delivered(self, fr: Frame, sel):
+        nodes = fr.rx_idx[sel]
+        if self.trace.wants(Kind.RX_OK):
+            self.trace.events(Kind.RX_OK, self.env.now, nodes, fr.sender, fr.wsm.serial, fr.rx_dbm[sel],
+                              self._sinr_db(fr, nodes), self.env.now - fr.wsm.generated_s)
+        self.mac.received(nodes, fr)
+
+    def finish(self):
+        """Close the busy-time accounting at the current time."""
+        end = np.minimum(self.busy_until, self.env.now)
+        self.busy_s += self._overlap(self.busy_since, end)
+        self.busy_since[:] = self.busy_until[:] = self.env.now
+
+    def busy_ratio(self):
+        """(RX + CCA busy, RX + CCA + own TX) share of the busy window per node, after finish()."""
+        w0, w1 = self.window
+        span = min(w1, self.env.now) - w0
+        return (self.busy_s - self.tx_s) / span, self.busy_s / span

@@ -1,0 +1,104 @@
+"""Event trace of a simulation: one row per event, accumulated as columns, written as Parquet.
+
+Columns: kind, time_s, node, source, serial, rx_power_dbm, sinr_db, delay_s, reason.
+``node`` is where the event happens (the receiver for rx events), ``source`` the WSM's origin.
+Missing values are NaN (floats) or -1 (integers); ``reason`` is empty unless the event failed.
+"""
+
+from __future__ import annotations
+
+from enum import IntEnum
+
+import numpy as np
+
+
+class Kind(IntEnum):
+    GENERATED = 0
+    ENQUEUED = 1
+    QUEUE_DROP = 2
+    TX_START = 3
+    TX_END = 4
+    RX_OK = 5
+    RX_FAILED = 6
+    DELIVERED = 7
+
+
+class Reason(IntEnum):
+    """Why an event failed (rx_failed: the PHY drop reason; queue_drop: the queue's)."""
+
+    NONE = 0
+    BELOW_SENSITIVITY = 1
+    PREAMBLE_NOT_DETECTED = 2
+    BUSY_RECEIVING = 3
+    TRANSMITTING = 4
+    HEADER_ERROR = 5
+    PAYLOAD_ERROR = 6
+    ABORTED_BY_TX = 7
+    QUEUE_FULL = 8
+    EXPIRED = 9
+
+
+_FLOAT = ("time_s", "rx_power_dbm", "sinr_db", "delay_s")
+_INT = ("kind", "node", "source", "serial", "reason")
+COLUMNS = ("kind", "time_s", "node", "source", "serial", "rx_power_dbm", "sinr_db", "delay_s", "reason")
+
+
+class Trace:
+    """Columnar event log. ``kinds`` limits what is recorded (None: everything)."""
+
+    def __init__(self, kinds=None):
+        self.kinds = None if kinds is None else frozenset(Kind(k) for k in kinds)
+        self._batches: list[dict] = []
+        self._rows: list[tuple] = []
+
+    def wants(self, kind: Kind) -> bool:
+        return self.kinds is None or kind in self.kinds
+
+    def event(self, kind, time_s, node, source=-1, serial=-1, rx_power_dbm=np.nan, sinr_db=np.nan,
+              delay_s=np.nan, reason=Reason.NONE):
+        """Record one event (scalars)."""
+        if self.kinds is None or kind in self.kinds:
+            self._rows.append((kind, time_s, node, source, serial, rx_power_dbm, sinr_db, delay_s, reason))
+
+    def events(self, kind, time_s, node, source, serial, rx_power_dbm=np.nan, sinr_db=np.nan,
+               delay_s=np.nan, reason=Reason.NONE):
+        """Record one event per element of ``node`` (arrays; scalars are broadcast)."""
+        if not (self.kinds is None or kind in self.kinds):
+            return
+        node = np.asarray(node)
+        if node.size == 0:
+            return
+        cols = dict(kind=kind, time_s=time_s, node=node, source=source, serial=serial,
+                    rx_power_dbm=rx_power_dbm, sinr_db=sinr_db, delay_s=delay_s, reason=reason)
+        self._batches.append({k: np.broadcast_to(v, node.shape) for k, v in cols.items()})
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """All recorded events as numpy columns, in recording order within rows then batches."""
+        parts = list(self._batches)
+        if self._rows:
+            rows = list(zip(*self._rows))
+            parts.insert(0, {c: np.asarray(rows[i]) for i, c in enumerate(COLUMNS)})
+        out = {}
+        for c in COLUMNS:
+            dtype = np.float64 if c in _FLOAT else np.int64
+            out[c] = np.concatenate([np.asarray(p[c], dtype=dtype) for p in parts]) if parts else np.zeros(0, dtype)
+        order = np.argsort(out["time_s"], kind="stable")
+        return {c: v[order] for c, v in out.items()}
+
+    def to_arrow(self):
+        """The trace as a ``pyarrow.Table``; kind and reason as their lower-case names."""
+        import pyarrow as pa
+
+        cols = self.columns()
+        kinds = np.array([k.name.lower() for k in Kind])
+        reasons = np.array([r.name.lower() if r else "" for r in Reason])
+        data = {c: cols[c] for c in COLUMNS}
+        data["kind"] = kinds[cols["kind"]]
+        data["reason"] = reasons[cols["reason"]]
+        return pa.table(data)
+
+    def write_parquet(self, path) -> None:
+        """Write the trace to a Parquet file at ``path``."""
+        import pyarrow.parquet as pq
+
+        pq.write_table(self.to_arrow(), path)
