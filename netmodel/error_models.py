@@ -81,16 +81,41 @@ def coded_error_bound(ber, code_rate: Fraction):
     return np.minimum(scale * pu, 1.0)
 
 
+def nist_log_success_per_bit(sinr, r: OfdmRate):
+    """ln(1 - Pu) of one decoded bit at rate ``r`` and linear ``sinr`` (-inf when Pu = 1)."""
+    pe = coded_error_bound(uncoded_ber(sinr, r.modulation), r.code_rate)
+    with np.errstate(divide="ignore"):
+        return np.log1p(-pe)
+
+
+TABLE_DB = np.arange(-30.0, 60.0, 0.002)
+"""SINR grid (dB) of the per-bit tables; below it a bit always fails, above it never."""
+_FLOOR = -50.0  # stands for -inf in the tables: exp(-50) per bit
+
+
 @dataclass(frozen=True)
 class NistErrorModel:
-    """NIST OFDM error-rate model (ns-3 ``NistErrorRateModel``)."""
+    """NIST OFDM error-rate model (ns-3 ``NistErrorRateModel``).
+
+    The per-bit log success is tabulated on a 0.002 dB grid per rate and interpolated linearly
+    (relative error below 1e-4 of the exact formula wherever a frame can succeed, see the tests).
+    """
+
+    _tables: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def _table(self, r: OfdmRate):
+        t = self._tables.get(r.mbps)
+        if t is None:
+            t = np.maximum(nist_log_success_per_bit(10 ** (TABLE_DB / 10), r), _FLOOR)
+            self._tables[r.mbps] = t
+        return t
 
     def log_success(self, sinr, nbits, r: OfdmRate):
         """ln P(``nbits`` bits at rate ``r`` all correct) at linear ``sinr``; vectorised."""
-        pe = coded_error_bound(uncoded_ber(sinr, r.modulation), r.code_rate)
-        nbits = np.asarray(nbits, dtype=float)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            return np.where(nbits > 0, nbits * np.log1p(-pe), 0.0)
+        with np.errstate(divide="ignore"):
+            db = 10.0 * np.log10(np.asarray(sinr, dtype=float))
+        per_bit = np.interp(db, TABLE_DB, self._table(r), left=_FLOOR, right=0.0)
+        return np.asarray(nbits, dtype=float) * per_bit
 
 
 UBLOX_THRESHOLDS_DB = {3.0: 4.1, 4.5: 5.6, 6.0: 6.5, 9.0: 9.0, 12.0: 11.7, 18.0: 15.5, 24.0: 19.9, 27.0: 22.0}

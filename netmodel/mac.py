@@ -72,6 +72,7 @@ class Station:
     def __init__(self, node, mac: "Mac"):
         self.node, self.mac = node, mac
         self.acs = {name: AccessCategory(name, *mac.edca[name], mac.capacity) for name in AC_ORDER}
+        self._acs = list(self.acs.values())
         self._timer_at = None
         self._timer_token = 0
         for ac in self.acs.values():
@@ -79,11 +80,11 @@ class Station:
 
     # -- medium ----------------------------------------------------------------------------
     def _grant_start(self):
-        phy, n, now = self.mac.phy, self.node, self.mac.env.now
-        rx = phy.rx_end[n]
-        if rx <= now and not phy.rx_ok[n]:
+        phy, n = self.mac.phy, self.node
+        rx = float(phy.rx_end[n])
+        if not phy.rx_ok[n] and rx <= self.mac.env.now:
             rx += EIFS_NO_DIFS_S
-        return max(rx, phy.cca_end[n], phy.tx_end[n]) + SIFS_S
+        return max(rx, float(phy.cca_end[n]), float(phy.tx_end[n])) + SIFS_S
 
     def _busy(self):
         phy, n, now = self.mac.phy, self.node, self.mac.env.now
@@ -96,18 +97,25 @@ class Station:
         return self._backoff_start(ac, grant) + ac.slots * SLOT_S
 
     def update_backoff(self):
-        """Count down the idle slots elapsed so far (ns-3 ``UpdateBackoff``)."""
+        """Count down the idle slots elapsed so far (ns-3 ``UpdateBackoff``; an AC without
+        slots left keeps its backoff start, which only matters through max() with later grants)."""
         now, grant = self.mac.env.now, self._grant_start()
-        for ac in self.acs.values():
-            start = self._backoff_start(ac, grant)
-            if start <= now + _EPS:
-                n = min(int((now - start) / SLOT_S + 1e-6) + 1, ac.slots)
-                ac.slots -= n
-                ac.backoff_start = start + n * SLOT_S
+        for ac in self._acs:
+            if ac.slots:
+                start = self._backoff_start(ac, grant)
+                if start <= now + _EPS:
+                    n = min(int((now - start) / SLOT_S + 1e-6) + 1, ac.slots)
+                    ac.slots -= n
+                    ac.backoff_start = start + n * SLOT_S
         self._refresh_pending()
 
     def _refresh_pending(self):
-        self.mac.pending[self.node] = any(ac.slots > 0 or ac.requested for ac in self.acs.values())
+        pending = False
+        for ac in self._acs:
+            if ac.slots or ac.requested:
+                pending = True
+                break
+        self.mac.pending[self.node] = pending
 
     def _draw_backoff(self, ac):
         ac.slots = int(self.mac.rng.integers(0, ac.cw + 1))

@@ -41,7 +41,7 @@ class Network:
                                radio.rx_sensitivity_dbm, radio.tx_power_dbm)
         n = self.channel.n
         self.phy = PhyLayer(env, n, PhyParams.from_config(radio), self.trace, self.rng,
-                            busy_window_s, ideal=isinstance(path_loss, Disk))
+                            busy_window_s, ideal=isinstance(path_loss, Disk), reach_m=self.channel.reach_m)
         self.mac = Mac(env, n, config.mac, config.profile, self.phy, self.trace, self.rng,
                        self._transmit, self._deliver)
         self.phy.mac = self.mac
@@ -77,7 +77,8 @@ class Network:
         if weak_idx.size:
             self.trace.events(Kind.RX_FAILED, now, weak_idx, wsm.source, wsm.serial, weak_dbm,
                               reason=Reason.BELOW_SENSITIVITY)
-        fr = self.phy.transmit(node, wsm, self.rate, pending.psdu_bytes, (idx, rx_dbm))
+        fr = self.phy.transmit(node, wsm, self.rate, pending.psdu_bytes, (idx, rx_dbm),
+                               self.channel.positions_m[node])
         self.env.process(self._tx_end_trace(fr))
 
     def _tx_end_trace(self, fr):

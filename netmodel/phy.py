@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import airtime
-from .airtime import HEADER_S, PREAMBLE_S, SIGNAL_RATE, SIGNAL_S
+from .airtime import HEADER_S, PREAMBLE_S, SIGNAL_RATE
 from .error_models import error_model_from_config
 from .noise import dbm_to_mw, thermal_noise_dbm
 from .trace import Kind, Reason, Trace
@@ -67,18 +67,13 @@ class PhyParams:
             return np.ones(np.shape(rx_dbm), bool)
         return (np.asarray(sinr) >= self.preamble_snr) & (np.asarray(rx_dbm) >= self.preamble_rssi_dbm)
 
-    def chunk_log_success(self, sinr, header_s, payload_s, rate: airtime.OfdmRate):
-        """ln P(success) of the SIGNAL and data parts of one constant-SINR chunk."""
-        em = self.error_model
-        hdr = em.log_success(sinr, np.floor(header_s * SIGNAL_RATE.bits_per_s + 1e-6), SIGNAL_RATE)
-        pay = em.log_success(sinr, np.floor(payload_s * rate.bits_per_s + 1e-6), rate)
-        return hdr, pay
-
     def lone_frame_success(self, rx_dbm, psdu_bytes: int, rate: airtime.OfdmRate):
         """Probability that a frame received alone (no interference) at ``rx_dbm`` is decoded."""
         rx_dbm = np.asarray(rx_dbm, dtype=float)
         snr = dbm_to_mw(rx_dbm) / self.noise_mw
-        hdr, pay = self.chunk_log_success(snr, SIGNAL_S, airtime.data_field_s(psdu_bytes, rate, self.rounding), rate)
+        data_s = airtime.data_field_s(psdu_bytes, rate, self.rounding)
+        hdr = self.error_model.log_success(snr, SIGNAL_RATE.n_dbps, SIGNAL_RATE)
+        pay = self.error_model.log_success(snr, np.floor(data_s * rate.bits_per_s + 1e-6), rate)
         ok = (rx_dbm >= self.sensitivity_dbm) & self.detected(rx_dbm, snr)
         return np.where(ok, np.exp(hdr + pay), 0.0)
 
@@ -97,6 +92,8 @@ class Frame:
     rx_dbm: np.ndarray
     rx_mw: np.ndarray
     mw_at: np.ndarray  # dense power per node (mW), 0 where not received
+    x_m: float = 0.0  # sender position
+    y_m: float = 0.0
 
 
 class PhyLayer:
@@ -108,8 +105,9 @@ class PhyLayer:
     """
 
     def __init__(self, env, n: int, params: PhyParams, trace: Trace, rng: np.random.Generator,
-                 busy_window_s=(0.0, np.inf), ideal: bool = False):
+                 busy_window_s=(0.0, np.inf), ideal: bool = False, reach_m: float = np.inf):
         self.env, self.n, self.p, self.trace, self.rng = env, n, params, trace, rng
+        self._near2 = (2.0 * reach_m) ** 2  # frames from senders farther apart share no receiver
         self.ideal = ideal  # disk model: every frame in range is received unless transmitting
         self.mac = None
         self.active: dict[int, Frame] = {}
@@ -123,10 +121,11 @@ class PhyLayer:
         self.total_mw, self.n_on_air = f(0.0), i(0)
         # preamble-detection window
         self.det_frame, self.det_mw = i(-1), f(0.0)
-        # locked frame and its chunked success
-        self.lock_frame, self.lock_mw, self.lock_t0, self.lock_end = i(-1), f(0.0), f(0.0), f(0.0)
-        self.lock_rate = f(0.0)
-        self.hdr_log, self.pay_log, self.seg_t, self.seg_interf_mw = f(0.0), f(0.0), f(0.0), f(0.0)
+        # frame the receiver is locked onto after preamble detection
+        self.lock_frame = i(-1)
+        # frames on the air or ended less than the longest airtime ago (interference history)
+        self.recent: list[Frame] = []
+        self._longest_s = 0.0
         # busy-time accounting: union of TX/RX/CCA intervals, and TX alone, inside busy_window_s
         self.window = busy_window_s
         self.busy_since, self.busy_until, self.busy_s, self.tx_s = f(0.0), f(0.0), f(0.0), f(0.0)
@@ -161,47 +160,42 @@ class PhyLayer:
             self._busy(idx, until)
 
     def _energy_busy_until(self, idx):
-        """Time until which the energy of all frames on the air at ``idx`` reaches the CCA level."""
-        now = self.env.now
+        """Time until which the energy of the frames on the air at ``idx`` stays at the CCA level."""
         frames = sorted(self.active.values(), key=lambda fr: fr.end_s)
-        if not frames or idx.size == 0:
-            return np.full(idx.size, now)
         ends = np.array([fr.end_s for fr in frames])
-        mw = np.stack([fr.mw_at[idx] for fr in frames])  # frames x receivers
-        total = mw.sum(axis=0)
-        after = total - np.cumsum(mw, axis=0)  # energy left after each end
-        first_quiet = np.argmax(after < self.p.cca_mw, axis=0)
-        return np.where(total >= self.p.cca_mw, ends[first_quiet], now)
+        mw = np.abs(np.stack([fr.mw_at[idx] for fr in frames]))  # frames x receivers
+        after = mw.sum(axis=0) - np.cumsum(mw, axis=0)  # energy left after each end
+        return ends[np.argmax(after < self.p.cca_mw, axis=0)]
 
     def _cca_from_energy(self, idx):
-        self._extend_cca(idx, self._energy_busy_until(idx))
+        """CCA busy while the energy on the air at ``idx`` reaches the CCA level."""
+        loud = idx[self.total_mw[idx] >= self.p.cca_mw]
+        if loud.size:
+            self._extend_cca(loud, self._energy_busy_until(loud))
 
-    # -- chunked SINR of locked frames ---------------------------------------------------------
-    def _close_chunks(self, idx):
-        """Close the constant-interference chunk [seg_t, now) of the frames locked at ``idx``."""
-        if idx.size == 0:
-            return
-        now = self.env.now
-        t0, end, seg = self.lock_t0[idx], self.lock_end[idx], self.seg_t[idx]
-        sinr = self.lock_mw[idx] / (self.p.noise_mw + self.seg_interf_mw[idx])
-        hdr_s = np.maximum(0.0, np.minimum(now, t0 + HEADER_S) - np.maximum(seg, t0 + PREAMBLE_S))
-        pay_s = np.maximum(0.0, np.minimum(now, end) - np.maximum(seg, t0 + HEADER_S))
-        rates = self.lock_rate[idx]
-        for mbps in np.unique(rates):
-            sel = rates == mbps
-            h, p = self.p.chunk_log_success(sinr[sel], hdr_s[sel], pay_s[sel], airtime.RATES[mbps])
-            self.hdr_log[idx[sel]] += h
-            self.pay_log[idx[sel]] += p
-        self.seg_t[idx] = now
+    # -- SINR over time of a locked frame ------------------------------------------------------
+    def _log_success(self, fr: Frame, nodes, t_from: float, t_to: float, rate: airtime.OfdmRate):
+        """ln P(the bits of ``fr`` sent in [t_from, t_to) at ``rate`` are correct) at ``nodes``.
 
-    def _interference_changed(self, idx):
-        """Power at ``idx`` changed: close chunks of the frames locked there (before the change)."""
-        locked = idx[self.lock_frame[idx] >= 0]
-        self._close_chunks(locked)
-        return locked
-
-    def _reset_interference(self, locked):
-        self.seg_interf_mw[locked] = np.maximum(self.total_mw[locked] - self.lock_mw[locked], 0.0)
+        The span is cut into chunks of constant interference at the starts and ends of the
+        other frames on the air; each chunk's bits are judged at that chunk's SINR.
+        """
+        x, y, near2 = fr.x_m, fr.y_m, self._near2
+        others = [g for g in self.recent if g is not fr and g.start_s < t_to and g.end_s > t_from
+                  and (g.x_m - x) ** 2 + (g.y_m - y) ** 2 <= near2]
+        own = fr.mw_at[nodes]
+        if not others:
+            sinr = own / self.p.noise_mw
+            return self.p.error_model.log_success(sinr, np.floor((t_to - t_from) * rate.bits_per_s + 1e-6), rate)
+        starts = np.array([g.start_s for g in others])
+        ends = np.array([g.end_s for g in others])
+        cuts = np.unique(np.clip(np.r_[t_from, t_to, starts, ends], t_from, t_to))
+        chunk_start = cuts[:-1]
+        on = (starts[:, None] <= chunk_start) & (ends[:, None] > chunk_start)  # frames x chunks
+        interference = on.T.astype(float) @ np.abs(np.stack([g.mw_at[nodes] for g in others]))
+        sinr = own / (self.p.noise_mw + interference)  # chunks x nodes
+        nbits = np.floor(np.diff(cuts) * rate.bits_per_s + 1e-6)[:, None]
+        return self.p.error_model.log_success(sinr, nbits, rate).sum(axis=0)
 
     def _sinr_db(self, fr: Frame, nodes):
         """SINR of ``fr`` at ``nodes`` now (frame still counted in total_mw), dB."""
@@ -216,7 +210,7 @@ class PhyLayer:
                               fr.rx_dbm[sel], self._sinr_db(fr, nodes), reason=reason)
 
     # -- a frame on the air --------------------------------------------------------------------
-    def transmit(self, sender: int, wsm, rate: airtime.OfdmRate, psdu_bytes: int, links):
+    def transmit(self, sender: int, wsm, rate: airtime.OfdmRate, psdu_bytes: int, links, position_m=(0.0, 0.0)):
         """Put a frame on the air now; ``links`` = (rx indices, rx dBm) from the Channel."""
         now = self.env.now
         duration = float(airtime.ppdu_duration_s(psdu_bytes, rate, self.p.rounding))
@@ -224,7 +218,8 @@ class PhyLayer:
         mw = dbm_to_mw(rx_dbm)
         mw_at = np.zeros(self.n)
         mw_at[rx_idx] = mw
-        fr = Frame(self._next_id, sender, now, now + duration, rate, wsm, rx_idx, rx_dbm, mw, mw_at)
+        fr = Frame(self._next_id, sender, now, now + duration, rate, wsm, rx_idx, rx_dbm, mw, mw_at,
+                   float(position_m[0]), float(position_m[1]))
         self._next_id += 1
         s = np.array([sender])
         self._abort_at_sender(s, fr)
@@ -264,16 +259,16 @@ class PhyLayer:
     def _start(self, fr: Frame):
         now = self.env.now
         self.active[fr.id] = fr
+        self.recent.append(fr)
+        self._longest_s = max(self._longest_s, fr.end_s - fr.start_s)
         r, mw = fr.rx_idx, fr.rx_mw
+        self.total_mw[r] += mw
+        self.n_on_air[r] += 1
         if self.ideal:
             transmitting = self.tx_end[r] > now
             fr.mw_at[r[transmitting]] *= -1.0  # marks a receiver that cannot hear this frame
             self._extend_cca(r, np.full(r.size, fr.end_s))
             return
-        locked = self._interference_changed(r)
-        self.total_mw[r] += mw
-        self.n_on_air[r] += 1
-        self._reset_interference(locked)
         tx = self.tx_end[r] > now
         busy = ~tx & (self.lock_frame[r] >= 0)
         detecting = ~tx & ~busy & (self.det_frame[r] >= 0)
@@ -309,11 +304,7 @@ class PhyLayer:
             self._cca_from_energy(j[~ok])
         k = j[ok]
         if k.size:
-            self.lock_frame[k], self.lock_mw[k], self.lock_t0[k], self.lock_end[k] = fr.id, mw[ok], fr.start_s, fr.end_s
-            self.lock_rate[k] = fr.rate.mbps
-            self.hdr_log[k] = self.pay_log[k] = 0.0
-            self.seg_t[k] = self.env.now
-            self._reset_interference(k)
+            self.lock_frame[k] = fr.id
             self._extend_cca(k, np.full(k.size, fr.start_s + HEADER_S))
 
     def _end_signal(self, fr: Frame):
@@ -321,8 +312,8 @@ class PhyLayer:
         if not mine.any():
             return
         j = fr.rx_idx[mine]
-        self._close_chunks(j)
-        ok = self.rng.random(j.size) < np.exp(self.hdr_log[j])
+        log_ok = self._log_success(fr, j, fr.start_s + PREAMBLE_S, fr.start_s + HEADER_S, SIGNAL_RATE)
+        ok = self.rng.random(j.size) < np.exp(log_ok)
         if (~ok).any():
             self._drop(fr, np.nonzero(mine)[0][~ok], Reason.HEADER_ERROR)
             self.lock_frame[j[~ok]] = -1
@@ -336,27 +327,33 @@ class PhyLayer:
 
     def _end(self, fr: Frame):
         del self.active[fr.id]
-        r, mw = fr.rx_idx, fr.rx_mw
-        locked = self._interference_changed(r)
+        now = self.env.now
+        r = fr.rx_idx
         mine = self.lock_frame[r] == fr.id
         j = r[mine]
         if j.size:
             self.lock_frame[j] = -1
-            ok = self.rng.random(j.size) < np.exp(self.pay_log[j])
+            ok = self.rng.random(j.size) < np.exp(self._log_success(fr, j, fr.start_s + HEADER_S, fr.end_s, fr.rate))
             self.rx_ok[j] = ok | (not self.mac.eifs)
             if (~ok).any():
                 self._drop(fr, np.nonzero(mine)[0][~ok], Reason.PAYLOAD_ERROR)
             if ok.any():
                 self._delivered(fr, np.nonzero(mine)[0][ok])
-        self.total_mw[r] -= mw
-        self.n_on_air[r] -= 1
-        self.total_mw[r[self.n_on_air[r] == 0]] = 0.0
-        self._reset_interference(locked)
+        self._off_air(fr)
+        self.recent = [g for g in self.recent if g.end_s > now - self._longest_s]
         self._cca_from_energy(j)
         self.mac.tx_ended(fr.sender)
 
+    def _off_air(self, fr: Frame):
+        r = fr.rx_idx
+        self.total_mw[r] -= fr.rx_mw
+        self.n_on_air[r] -= 1
+        self.total_mw[r[self.n_on_air[r] == 0]] = 0.0
+
     def _end_ideal(self, fr: Frame):
         del self.active[fr.id]
+        self._off_air(fr)
+        self.recent.remove(fr)
         heard = fr.mw_at[fr.rx_idx] > 0
         if (~heard).any():
             self._drop(fr, ~heard, Reason.TRANSMITTING)

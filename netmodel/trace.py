@@ -68,9 +68,8 @@ class Trace:
         node = np.asarray(node)
         if node.size == 0:
             return
-        cols = dict(kind=kind, time_s=time_s, node=node, source=source, serial=serial,
-                    rx_power_dbm=rx_power_dbm, sinr_db=sinr_db, delay_s=delay_s, reason=reason)
-        self._batches.append({k: np.broadcast_to(v, node.shape) for k, v in cols.items()})
+        self._batches.append(dict(kind=kind, time_s=time_s, node=node, source=source, serial=serial,
+                                  rx_power_dbm=rx_power_dbm, sinr_db=sinr_db, delay_s=delay_s, reason=reason))
 
     def columns(self) -> dict[str, np.ndarray]:
         """All recorded events as numpy columns, in recording order within rows then batches."""
@@ -78,10 +77,12 @@ class Trace:
         if self._rows:
             rows = list(zip(*self._rows))
             parts.insert(0, {c: np.asarray(rows[i]) for i, c in enumerate(COLUMNS)})
+        sizes = [np.size(p["node"]) for p in parts]
         out = {}
         for c in COLUMNS:
             dtype = np.float64 if c in _FLOAT else np.int64
-            out[c] = np.concatenate([np.asarray(p[c], dtype=dtype) for p in parts]) if parts else np.zeros(0, dtype)
+            out[c] = np.concatenate([np.broadcast_to(np.asarray(p[c], dtype=dtype), k) for p, k in zip(parts, sizes)]) \
+                if parts else np.zeros(0, dtype)
         order = np.argsort(out["time_s"], kind="stable")
         return {c: v[order] for c, v in out.items()}
 
