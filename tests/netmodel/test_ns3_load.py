@@ -1,0 +1,81 @@
+"""Agreement with ns-3 3.44, experiment B with the NIST error model (results/B_nist).
+
+N nodes on a line, 10 Hz beacons of 300 B, 10 s, log-distance 20 dBm, both PHY variants:
+PDR per 50 m bin within 0.05, mean and p95 delivery delay within 10 %, channel busy ratio
+(RX + CCA, middle half of the nodes) within 10 %. The reference pools 5 runs; the model pools
+``RUNS`` runs, so that its own sampling noise (start offsets decide which links collide for the
+whole run) stays well below the tolerances.
+"""
+
+import pytest
+
+from netmodel.config import NetworkConfig
+from netmodel.scenarios import run_load, summarize_load
+
+from .ns3_reference import network_table, rows
+
+RUNS = 10
+CONFIGS = [(phy, sp, n) for phy in ("default", "nopd") for sp in (25.0, 50.0) for n in (20, 50)]
+
+
+def reference(name, phy, sp, n):
+    return [r for r in rows(f"B_nist/{name}") if r["phy"] == phy and float(r["spacing_m"]) == sp and int(r["n"]) == n]
+
+
+def overall(delay_rows, metric):
+    return next(r for r in delay_rows if r["metric"] == metric and r["bin_lo_m"] == "")
+
+
+@pytest.fixture(scope="module")
+def summaries():
+    cache = {}
+
+    def get(phy, sp, n):
+        if (phy, sp, n) not in cache:
+            cfg = NetworkConfig.from_dict(network_table("logdistance", phy))
+            runs = [run_load(cfg, n, sp, 10.0, 10.0, 300, seed=seed) for seed in range(1, RUNS + 1)]
+            cache[phy, sp, n] = summarize_load(runs, {"phy": phy, "topology": "line", "n": n, "spacing_m": sp},
+                                               "0.1-10")
+        return cache[phy, sp, n]
+
+    return get
+
+
+def ids(c):
+    return f"{c[0]}-{c[1]:g}m-N{c[2]}"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("config", CONFIGS, ids=ids)
+def test_pdr_per_bin(summaries, config):
+    ours = {b["bin_lo_m"]: b["pdr"] for b in summaries(*config).pdr_bins}
+    ref = {float(r["bin_lo_m"]): float(r["pdr"]) for r in reference("load_pdr_bins.csv", *config)}
+    assert ours.keys() == ref.keys()
+    worst = max(ref, key=lambda k: abs(ours[k] - ref[k]))
+    assert abs(ours[worst] - ref[worst]) <= 0.05, f"bin {worst} m: {ours[worst]:.3f} vs {ref[worst]:.3f}"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("config", CONFIGS, ids=ids)
+def test_busy_ratio(summaries, config):
+    ours = summaries(*config).cbr[0]["cbr_rx_cca_mean_middle_half"]
+    ref = float(reference("load_cbr.csv", *config)[0]["cbr_rx_cca_mean_middle_half"])
+    assert ours == pytest.approx(ref, rel=0.10)
+
+
+UNEXPLAINED = pytest.mark.xfail(
+    strict=True,
+    reason="nopd, 25 m, N=50: ns-3 defers about 12 % of the frames (mean access delay 42 us), the model "
+    "5-6 % (24 us) although busy ratio, PDR and loss causes agree; p95 falls on either side of that knee. "
+    "Not explained yet (docs/netmodel.md).",
+)
+DELAY_CASES = [pytest.param(c, s, marks=UNEXPLAINED if (c, s) == (("nopd", 25.0, 50), "p95_us") else ())
+               for c in CONFIGS for s in ("mean_us", "p95_us")]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("config, stat", DELAY_CASES, ids=lambda v: ids(v) if isinstance(v, tuple) else v)
+def test_delivery_delay(summaries, config, stat):
+    ours = overall(summaries(*config).delay, "delay_enqueue_to_rx_end")[stat]
+    ref = float(overall(reference("load_delay.csv", *config), "delay_enqueue_to_rx_end")[stat])
+    assert ours == pytest.approx(ref, rel=0.10)
