@@ -77,13 +77,7 @@ class Network:
         if weak_idx.size:
             self.trace.events(Kind.RX_FAILED, now, weak_idx, wsm.source, wsm.serial, weak_dbm,
                               reason=Reason.BELOW_SENSITIVITY)
-        fr = self.phy.transmit(node, wsm, self.rate, pending.psdu_bytes, (idx, rx_dbm),
-                               self.channel.positions_m[node])
-        self.env.process(self._tx_end_trace(fr))
-
-    def _tx_end_trace(self, fr):
-        yield self.env.timeout(fr.end_s - self.env.now)
-        self.trace.event(Kind.TX_END, self.env.now, fr.sender, fr.wsm.source, fr.wsm.serial)
+        self.phy.transmit(node, wsm, self.rate, pending.psdu_bytes, (idx, rx_dbm), self.channel.positions_m[node])
 
     def _deliver(self, nodes, fr):
         now, wsm = self.env.now, fr.wsm

@@ -328,6 +328,7 @@ class PhyLayer:
     def _end(self, fr: Frame):
         del self.active[fr.id]
         now = self.env.now
+        self.trace.event(Kind.TX_END, now, fr.sender, fr.wsm.source, fr.wsm.serial)
         r = fr.rx_idx
         mine = self.lock_frame[r] == fr.id
         j = r[mine]
@@ -352,6 +353,7 @@ class PhyLayer:
 
     def _end_ideal(self, fr: Frame):
         del self.active[fr.id]
+        self.trace.event(Kind.TX_END, self.env.now, fr.sender, fr.wsm.source, fr.wsm.serial)
         self._off_air(fr)
         self.recent.remove(fr)
         heard = fr.mw_at[fr.rx_idx] > 0

@@ -68,15 +68,20 @@ class Trace:
         node = np.asarray(node)
         if node.size == 0:
             return
+        self._flush_rows()
         self._batches.append(dict(kind=kind, time_s=time_s, node=node, source=source, serial=serial,
                                   rx_power_dbm=rx_power_dbm, sinr_db=sinr_db, delay_s=delay_s, reason=reason))
 
-    def columns(self) -> dict[str, np.ndarray]:
-        """All recorded events as numpy columns, in recording order within rows then batches."""
-        parts = list(self._batches)
+    def _flush_rows(self):
         if self._rows:
             rows = list(zip(*self._rows))
-            parts.insert(0, {c: np.asarray(rows[i]) for i, c in enumerate(COLUMNS)})
+            self._batches.append({c: np.asarray(rows[i]) for i, c in enumerate(COLUMNS)})
+            self._rows = []
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """All recorded events as numpy columns, ordered by time, then by recording order."""
+        self._flush_rows()
+        parts = self._batches
         sizes = [np.size(p["node"]) for p in parts]
         out = {}
         for c in COLUMNS:

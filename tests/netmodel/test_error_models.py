@@ -4,7 +4,13 @@ import numpy as np
 import pytest
 
 from netmodel import airtime
-from netmodel.error_models import NistErrorModel, ThresholdErrorModel, coded_error_bound, uncoded_ber
+from netmodel.error_models import (
+    NistErrorModel,
+    ThresholdErrorModel,
+    coded_error_bound,
+    nist_log_success_per_bit,
+    uncoded_ber,
+)
 
 
 def frame_success(model, sinr_db, psdu_bytes, r):
@@ -45,3 +51,13 @@ def test_threshold_model_is_a_step():
     r = airtime.rate(6)
     ok = m.log_success(10 ** (np.array([6.4, 6.5, 6.6]) / 10), 1000, r)
     assert list(ok) == [-np.inf, 0.0, 0.0]
+
+
+def test_nist_table_matches_the_formula():
+    m = NistErrorModel()
+    db = np.linspace(-5, 30, 3001)
+    for r in airtime.RATES.values():
+        exact = nist_log_success_per_bit(10 ** (db / 10), r)
+        fine = exact > -0.05  # where a 24-bit SIGNAL field still succeeds in 30 % of frames
+        got = m.log_success(10 ** (db / 10), 1.0, r)
+        assert np.allclose(got[fine], exact[fine], rtol=1e-4, atol=1e-12)
