@@ -1,0 +1,81 @@
+"""Wall time of the netmodel radio against N, with ns-3 3.44's measured time on the same setup.
+
+Experiment C of shared/reference/ns3: N vehicles on a 4-lane stretch, 10 m apart along the road
+(lane i mod 4, lanes 4 m apart), 10 Hz beacons of 300 B, 10 s of traffic + 0.2 s drain, default
+ns-3 PHY (preamble detection) with log-distance at 20 dBm, full SINR model. A second table uses
+a long-range setting (Friis, no preamble detection), where each frame reaches hundreds of nodes.
+
+    python bench/netmodel_scaling.py                 # N = 100 300 1000 3000, both settings
+    python bench/netmodel_scaling.py --n 100 300 --duration 2 --settings c
+
+ns-3 times come from tests/data/ns3/C/perf_runs.csv (the lite runs: only the receive counter
+instrumented; Simulator::Run wall time, min over the repetitions); PDR per 50 m bin is compared
+with the instrumented ns-3 runs (C/load_pdr_bins.csv, C1000full/load_pdr_bins.csv) when the
+simulated time is the reference's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+
+import numpy as np
+
+from netmodel.config import NetworkConfig
+from netmodel.scenarios import run_load, summarize_load
+
+DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "ns3"
+SETTINGS = {
+    "c": {"profile": "ns3-3.44"},
+    "long-range": {"profile": "ns3-3.44", "radio": {"preamble_detection": False},
+                   "propagation": {"model": "friis"}},
+}
+
+
+def ns3_wall_s() -> dict[int, float]:
+    walls: dict[int, list[float]] = {}
+    with open(DATA / "C" / "perf_runs.csv") as f:
+        for r in csv.DictReader(f):
+            if r["lite"] == "1":
+                walls.setdefault(int(r["n"]), []).append(float(r["wall_s"]))
+    return {n: min(v) for n, v in walls.items()}
+
+
+def ns3_pdr_bins(n: int) -> dict[float, float]:
+    out = {}
+    for folder in ("C", "C1000full"):
+        with open(DATA / folder / "load_pdr_bins.csv") as f:
+            out.update({float(r["bin_lo_m"]): float(r["pdr"]) for r in csv.DictReader(f) if int(r["n"]) == n})
+    return out
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--n", type=int, nargs="+", default=[100, 300, 1000, 3000])
+    ap.add_argument("--duration", type=float, default=10.0, help="s of beaconing (0.2 s drain follows)")
+    ap.add_argument("--settings", nargs="+", choices=sorted(SETTINGS), default=["c", "long-range"])
+    ap.add_argument("--seed", type=int, default=1)
+    args = ap.parse_args(argv)
+    ns3 = ns3_wall_s()
+    for name in args.settings:
+        cfg = NetworkConfig.from_dict(SETTINGS[name])
+        print(f"\n{name}: {SETTINGS[name]}")
+        print("| N | frames | receptions | wall s | sim s / wall s | ns-3 wall s | ns-3 / ours | max dPDR vs ns-3 |")
+        print("|---|---|---|---|---|---|---|---|")
+        for n in args.n:
+            run = run_load(cfg, n, 10.0, args.duration, 10.0, 300, seed=args.seed, topology="lanes4")
+            ref_wall = ns3.get(n) if name == "c" and args.duration == 10.0 else None
+            ratio = f"{ref_wall / run.wall_s:.1f}" if ref_wall else "n/a"
+            d_pdr = "n/a"
+            ref_bins = ns3_pdr_bins(n) if name == "c" and args.duration == 10.0 else {}
+            if ref_bins:
+                bins = summarize_load([run], {"phy": "default", "topology": "lanes4", "n": n, "spacing_m": 10.0},
+                                      "0.1-10").pdr_bins
+                d_pdr = f"{max(abs(b['pdr'] - ref_bins[b['bin_lo_m']]) for b in bins if b['bin_lo_m'] in ref_bins):.3f}"
+            print(f"| {n} | {run.transmitted} | {int(run.received.sum())} | {run.wall_s:.2f} | "
+                  f"{run.sim_s / run.wall_s:.3f} | {f"{ref_wall:.1f}" if ref_wall else "n/a"} | {ratio} | {d_pdr} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
