@@ -67,6 +67,7 @@ def main(argv=None) -> None:
             run = run_load(cfg, n, 10.0, args.duration, 10.0, 300, seed=args.seed, topology="lanes4")
             ref_wall = ns3.get(n) if name == "c" and args.duration == 10.0 else None
             ratio = f"{ref_wall / run.wall_s:.1f}" if ref_wall else "n/a"
+            ref_txt = f"{ref_wall:.1f}" if ref_wall else "n/a"
             d_pdr = "n/a"
             ref_bins = ns3_pdr_bins(n) if name == "c" and args.duration == 10.0 else {}
             if ref_bins:
@@ -74,7 +75,7 @@ def main(argv=None) -> None:
                                       "0.1-10").pdr_bins
                 d_pdr = f"{max(abs(b['pdr'] - ref_bins[b['bin_lo_m']]) for b in bins if b['bin_lo_m'] in ref_bins):.3f}"
             print(f"| {n} | {run.transmitted} | {int(run.received.sum())} | {run.wall_s:.2f} | "
-                  f"{run.sim_s / run.wall_s:.3f} | {f"{ref_wall:.1f}" if ref_wall else "n/a"} | {ratio} | {d_pdr} |", flush=True)
+                  f"{run.sim_s / run.wall_s:.3f} | {ref_txt} | {ratio} | {d_pdr} |", flush=True)
 
 
 if __name__ == "__main__":
