@@ -88,5 +88,4 @@ class Network:
 
     def busy_ratio(self):
         """Per-node (RX + CCA busy, including own TX) shares of the busy window, up to now."""
-        self.phy.finish()
         return self.phy.busy_ratio()

@@ -126,24 +126,15 @@ class PhyLayer:
         # frames on the air or ended less than the longest airtime ago (interference history)
         self.recent: list[Frame] = []
         self._longest_s = 0.0
-        # busy-time accounting: union of TX/RX/CCA intervals, and TX alone, inside busy_window_s
+        # busy-time accounting inside busy_window_s: TX/RX/CCA intervals (nodes, start, end), TX alone
         self.window = busy_window_s
-        self.busy_since, self.busy_until, self.busy_s, self.tx_s = f(0.0), f(0.0), f(0.0), f(0.0)
+        self._busy_log: list[tuple] = []
+        self.tx_s = f(0.0)
 
     # -- medium state seen by the MAC --------------------------------------------------------
-    def _overlap(self, a, b):
-        w0, w1 = self.window
-        return np.maximum(0.0, np.minimum(b, w1) - np.maximum(a, w0))
-
     def _busy(self, idx, until):
-        """Account [now, until) as busy time of nodes ``idx``."""
-        now = self.env.now
-        fresh = now >= self.busy_until[idx]
-        if fresh.any():
-            j = idx[fresh]
-            self.busy_s[j] += self._overlap(self.busy_since[j], self.busy_until[j])
-            self.busy_since[j] = now
-        self.busy_until[idx] = np.maximum(self.busy_until[idx], until)
+        """Log [now, until) as busy time of nodes ``idx`` (the union is taken by ``busy_ratio``)."""
+        self._busy_log.append((idx, self.env.now, until))
 
     def _notify_mac(self, idx):
         pend = idx[self.mac.pending[idx]]
@@ -184,18 +175,17 @@ class PhyLayer:
         others = [g for g in self.recent if g is not fr and g.start_s < t_to and g.end_s > t_from
                   and (g.x_m - x) ** 2 + (g.y_m - y) ** 2 <= near2]
         own = fr.mw_at[nodes]
+        em, noise = self.p.error_model, self.p.noise_mw
         if not others:
-            sinr = own / self.p.noise_mw
-            return self.p.error_model.log_success(sinr, np.floor((t_to - t_from) * rate.bits_per_s + 1e-6), rate)
-        starts = np.array([g.start_s for g in others])
-        ends = np.array([g.end_s for g in others])
-        cuts = np.unique(np.clip(np.r_[t_from, t_to, starts, ends], t_from, t_to))
-        chunk_start = cuts[:-1]
-        on = (starts[:, None] <= chunk_start) & (ends[:, None] > chunk_start)  # frames x chunks
-        interference = on.T.astype(float) @ np.abs(np.stack([g.mw_at[nodes] for g in others]))
-        sinr = own / (self.p.noise_mw + interference)  # chunks x nodes
+            return em.log_success(own / noise, np.floor((t_to - t_from) * rate.bits_per_s + 1e-6), rate)
+        cuts = sorted({t_from, t_to}.union(*((g.start_s, g.end_s) for g in others)))
+        cuts = [t for t in cuts if t_from <= t <= t_to]
+        interference = np.zeros((len(cuts) - 1, own.size))
+        for g in others:
+            on = [k for k in range(len(cuts) - 1) if g.start_s <= cuts[k] < g.end_s]
+            interference[on] += np.abs(g.mw_at[nodes])
         nbits = np.floor(np.diff(cuts) * rate.bits_per_s + 1e-6)[:, None]
-        return self.p.error_model.log_success(sinr, nbits, rate).sum(axis=0)
+        return em.log_success(own / (noise + interference), nbits, rate).sum(axis=0)
 
     def _sinr_db(self, fr: Frame, nodes):
         """SINR of ``fr`` at ``nodes`` now (frame still counted in total_mw), dB."""
@@ -227,7 +217,8 @@ class PhyLayer:
         self.tx_end[sender] = fr.end_s
         self.rx_ok[sender] = True
         self._busy(s, fr.end_s)
-        self.tx_s[sender] += self._overlap(now, fr.end_s)
+        w0, w1 = self.window
+        self.tx_s[sender] += max(0.0, min(fr.end_s, w1) - max(now, w0))
         self.env.process(self._on_air(fr))
         return fr
 
@@ -369,14 +360,26 @@ class PhyLayer:
                               self._sinr_db(fr, nodes), self.env.now - fr.wsm.generated_s)
         self.mac.received(nodes, fr)
 
-    def finish(self):
-        """Close the busy-time accounting at the current time."""
-        end = np.minimum(self.busy_until, self.env.now)
-        self.busy_s += self._overlap(self.busy_since, end)
-        self.busy_since[:] = self.busy_until[:] = self.env.now
-
     def busy_ratio(self):
-        """(RX + CCA busy, RX + CCA + own TX) share of the busy window per node, after finish()."""
-        w0, w1 = self.window
-        span = min(w1, self.env.now) - w0
-        return (self.busy_s - self.tx_s) / span, self.busy_s / span
+        """(RX + CCA busy, RX + CCA + own TX) share of the busy window per node, up to now."""
+        w0, w1 = self.window[0], min(self.window[1], self.env.now)
+        busy = np.zeros(self.n)
+        if self._busy_log:
+            nodes = np.concatenate([np.atleast_1d(i) for i, _, _ in self._busy_log])
+            start = np.concatenate([np.broadcast_to(t, np.shape(np.atleast_1d(i))) for i, t, _ in self._busy_log])
+            end = np.concatenate([np.broadcast_to(u, np.shape(np.atleast_1d(i))) for i, _, u in self._busy_log])
+            start, end = np.maximum(start, w0), np.minimum(end, w1)
+            keep = end > start
+            busy = union_length_per_node(nodes[keep], start[keep], end[keep], self.n)
+        span = w1 - w0
+        return (busy - self.tx_s) / span, busy / span
+
+
+def union_length_per_node(nodes, start, end, n):
+    """Length of the union of the intervals [start, end) of each node (0..n-1)."""
+    order = np.lexsort((start, nodes))
+    nodes, start, end = nodes[order], start[order], end[order]
+    shift = nodes * (float(end.max() - start.min()) + 1.0 if end.size else 0.0)  # keep nodes apart
+    a, b = start + shift, end + shift
+    covered = np.r_[-np.inf, np.maximum.accumulate(b)[:-1]]
+    return np.bincount(nodes, np.maximum(0.0, b - np.maximum(a, covered)), minlength=n)

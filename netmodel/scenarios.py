@@ -22,6 +22,24 @@ from .trace import Kind, Trace
 BIN_M = 50.0
 TOPOLOGIES = ("line", "lanes4")
 
+NS3_PROPAGATION = {
+    "logdistance": {"model": "log-distance"},
+    "friis": {"model": "friis"},
+    "nakagami_logd2": {"model": "log-distance", "exponent": 2.0, "fading": "nakagami"},
+    "nakagami_3logd": {"model": "three-log-distance", "fading": "nakagami"},
+}
+"""The ``--loss`` names of the ns-3 reference harness as ``[network.propagation]`` keys."""
+
+
+def ns3_network_table(loss: str, phy: str, tx_power_dbm: float = 20.0) -> dict:
+    """The ``[network]`` table of one ns-3 3.44 reference configuration with the NIST error model;
+    ``phy`` is the harness's ``default`` (preamble detection) or ``nopd``."""
+    return {
+        "profile": "ns3-3.44",
+        "radio": {"tx_power_dbm": tx_power_dbm, "preamble_detection": phy == "default", "error_model": "nist"},
+        "propagation": dict(NS3_PROPAGATION[loss]),
+    }
+
 
 def positions_m(n: int, spacing_m: float, topology: str = "line", lane_width_m: float = 4.0):
     """Node i at x = i·spacing; ``lanes4`` puts it in lane i mod 4, lanes ``lane_width_m`` apart."""

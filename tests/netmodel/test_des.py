@@ -208,3 +208,12 @@ def test_saturated_broadcast_against_bianchi(n, want):
     sent = np.sum(c["kind"] == Kind.TX_START) - n  # frames still on the air at the end
     pdr = np.sum(c["kind"] == Kind.RX_OK) / ((n - 1) * sent)
     assert pdr == pytest.approx(want, abs=0.05)
+
+
+def test_union_length_per_node():
+    from netmodel.phy import union_length_per_node
+
+    nodes = np.array([0, 0, 0, 1, 1, 2])
+    start = np.array([0.0, 1.0, 5.0, 2.0, 2.5, 3.0])
+    end = np.array([2.0, 3.0, 6.0, 4.0, 3.0, 3.5])
+    assert union_length_per_node(nodes, start, end, 4).tolist() == [4.0, 2.0, 0.5, 0.0]

@@ -10,9 +10,10 @@ whole run) stays well below the tolerances.
 import pytest
 
 from netmodel.config import NetworkConfig
+from netmodel.scenarios import ns3_network_table as network_table
 from netmodel.scenarios import run_load, summarize_load
 
-from .ns3_reference import network_table, rows
+from .ns3_reference import rows
 
 RUNS = 10
 CONFIGS = [(phy, sp, n) for phy in ("default", "nopd") for sp in (25.0, 50.0) for n in (20, 50)]

@@ -8,14 +8,13 @@ from collections import defaultdict
 
 import numpy as np
 import pytest
-import simpy
 
 from netmodel.config import NetworkConfig
 from netmodel.link import expected_pdr
-from netmodel.network import Network
-from netmodel.trace import Kind, Trace
+from netmodel.scenarios import ns3_network_table as network_table
+from netmodel.scenarios import run_pdr
 
-from .ns3_reference import network_table, rows
+from .ns3_reference import rows
 
 
 def reference_curves():
@@ -47,26 +46,11 @@ def test_expected_pdr_matches_ns3(key):
     assert worst <= 0.05, f"max |dPDR| = {worst:.3f} at {curve[np.argmax(np.abs(ours - curve[:, 1])), 0]} m"
 
 
-def simulated_pdr(table, distances_m, packets, seed):
-    env = simpy.Environment()
-    positions = np.c_[np.r_[0.0, distances_m], np.zeros(len(distances_m) + 1)]
-    net = Network(env, NetworkConfig.from_dict(table), positions, seed=seed, trace=Trace(kinds=[Kind.RX_OK]))
-
-    def sender():
-        for _ in range(packets):
-            net.send(0, 300)
-            yield env.timeout(0.1)
-
-    env.process(sender())
-    env.run()
-    received = np.bincount(net.trace.columns()["node"], minlength=len(positions))[1:]
-    return received / packets
-
-
 @pytest.mark.parametrize("loss, phy, fine", [("logdistance", "nopd", True), ("nakagami_logd2", "default", False)])
 def test_discrete_event_pdr_matches_ns3(loss, phy, fine):
     """The SimPy model itself (not only the expectation) reproduces the reference curve."""
     key = (loss, phy, 20.0, "A/pdr_vs_distance_fine.csv" if fine else "A/pdr_vs_distance.csv")
     curve = CURVES[key]
-    pdr = simulated_pdr(network_table(loss, phy), curve[:, 0], packets=2000, seed=11)
+    cfg = NetworkConfig.from_dict(network_table(loss, phy))
+    pdr = run_pdr(cfg, curve[:, 0], packets=2000, payload_bytes=300, seed=11) / 2000
     assert np.max(np.abs(pdr - curve[:, 1])) <= 0.05
