@@ -150,19 +150,25 @@ class PhyLayer:
             self.cca_end[idx] = np.maximum(self.cca_end[idx], until)
             self._busy(idx, until)
 
-    def _energy_busy_until(self, idx):
-        """Time until which the energy of the frames on the air at ``idx`` stays at the CCA level."""
-        frames = sorted(self.active.values(), key=lambda fr: fr.end_s)
+    def _near(self, frames, fr: Frame):
+        """The frames whose sender is close enough to ``fr``'s to share receivers with it."""
+        x, y, near2 = fr.x_m, fr.y_m, self._near2
+        return [g for g in frames if (g.x_m - x) ** 2 + (g.y_m - y) ** 2 <= near2]
+
+    def _energy_busy_until(self, idx, fr: Frame):
+        """Time until which the energy of the frames on the air at ``idx`` (receivers of ``fr``)
+        stays at the CCA level."""
+        frames = sorted(self._near(self.active.values(), fr), key=lambda g: g.end_s)
         ends = np.array([fr.end_s for fr in frames])
         mw = np.abs(np.stack([fr.mw_at[idx] for fr in frames]))  # frames x receivers
         after = mw.sum(axis=0) - np.cumsum(mw, axis=0)  # energy left after each end
         return ends[np.argmax(after < self.p.cca_mw, axis=0)]
 
-    def _cca_from_energy(self, idx):
-        """CCA busy while the energy on the air at ``idx`` reaches the CCA level."""
+    def _cca_from_energy(self, idx, fr: Frame):
+        """CCA busy while the energy on the air at ``idx`` (receivers of ``fr``) reaches the CCA level."""
         loud = idx[self.total_mw[idx] >= self.p.cca_mw]
-        if loud.size:
-            self._extend_cca(loud, self._energy_busy_until(loud))
+        if loud.size and self.active:
+            self._extend_cca(loud, self._energy_busy_until(loud, fr))
 
     # -- SINR over time of a locked frame ------------------------------------------------------
     def _log_success(self, fr: Frame, nodes, t_from: float, t_to: float, rate: airtime.OfdmRate):
@@ -171,9 +177,7 @@ class PhyLayer:
         The span is cut into chunks of constant interference at the starts and ends of the
         other frames on the air; each chunk's bits are judged at that chunk's SINR.
         """
-        x, y, near2 = fr.x_m, fr.y_m, self._near2
-        others = [g for g in self.recent if g is not fr and g.start_s < t_to and g.end_s > t_from
-                  and (g.x_m - x) ** 2 + (g.y_m - y) ** 2 <= near2]
+        others = [g for g in self._near(self.recent, fr) if g is not fr and g.start_s < t_to and g.end_s > t_from]
         own = fr.mw_at[nodes]
         em, noise = self.p.error_model, self.p.noise_mw
         if not others:
@@ -279,7 +283,7 @@ class PhyLayer:
         # energy of a frame not locked onto may keep CCA busy after the current TX / SIGNAL field
         not_rx = (tx | busy) & (self.rx_end[r] <= now)
         if not_rx.any():
-            self._cca_from_energy(r[not_rx])
+            self._cca_from_energy(r[not_rx], fr)
 
     def _end_window(self, fr: Frame):
         mine = self.det_frame[fr.rx_idx] == fr.id
@@ -290,13 +294,14 @@ class PhyLayer:
         mw = fr.rx_mw[mine]
         sinr = mw / (self.p.noise_mw + np.maximum(self.total_mw[j] - mw, 0.0))
         ok = self.p.detected(fr.rx_dbm[mine], sinr)
-        if (~ok).any():
+        self.lock_frame[j[ok]] = fr.id
+        busy_until = np.where(ok, fr.start_s + HEADER_S, self.env.now)  # locked: CCA busy to the SIGNAL end
+        if not ok.all():
             self._drop(fr, np.nonzero(mine)[0][~ok], Reason.PREAMBLE_NOT_DETECTED)
-            self._cca_from_energy(j[~ok])
-        k = j[ok]
-        if k.size:
-            self.lock_frame[k] = fr.id
-            self._extend_cca(k, np.full(k.size, fr.start_s + HEADER_S))
+            loud = ~ok & (self.total_mw[j] >= self.p.cca_mw)  # not detected: busy while the energy lasts
+            if loud.any():
+                busy_until[loud] = self._energy_busy_until(j[loud], fr)
+        self._extend_cca(j, busy_until)
 
     def _end_signal(self, fr: Frame):
         mine = self.lock_frame[fr.rx_idx] == fr.id
@@ -308,7 +313,7 @@ class PhyLayer:
         if (~ok).any():
             self._drop(fr, np.nonzero(mine)[0][~ok], Reason.HEADER_ERROR)
             self.lock_frame[j[~ok]] = -1
-            self._cca_from_energy(j[~ok])
+            self._cca_from_energy(j[~ok], fr)
         k = j[ok]
         if k.size:
             self._notify_mac(k)
@@ -333,7 +338,7 @@ class PhyLayer:
                 self._delivered(fr, np.nonzero(mine)[0][ok])
         self._off_air(fr)
         self.recent = [g for g in self.recent if g.end_s > now - self._longest_s]
-        self._cca_from_energy(j)
+        self._cca_from_energy(j, fr)
         self.mac.tx_ended(fr.sender)
 
     def _off_air(self, fr: Frame):
