@@ -20,7 +20,6 @@ import argparse
 import csv
 from pathlib import Path
 
-import numpy as np
 
 from netmodel.config import NetworkConfig
 from netmodel.scenarios import run_load, summarize_load

@@ -216,7 +216,7 @@ class PhyLayer:
                    float(position_m[0]), float(position_m[1]))
         self._next_id += 1
         s = np.array([sender])
-        self._abort_at_sender(s, fr)
+        self._abort_at_sender(sender)
         self._notify_mac(s)
         self.tx_end[sender] = fr.end_s
         self.rx_ok[sender] = True
@@ -226,17 +226,17 @@ class PhyLayer:
         self.env.process(self._on_air(fr))
         return fr
 
-    def _abort_at_sender(self, s, fr):
-        """A sender stops detecting or receiving when it starts to transmit."""
-        for frames, reason in ((self.det_frame, Reason.ABORTED_BY_TX), (self.lock_frame, Reason.ABORTED_BY_TX)):
-            other = frames[s[0]]
+    def _abort_at_sender(self, sender: int):
+        """A node that starts to transmit drops the frame it was detecting or receiving."""
+        for state in (self.det_frame, self.lock_frame):
+            other = state[sender]
             if other >= 0:
                 ofr = self.active[other]
-                self._drop(ofr, np.nonzero(ofr.rx_idx == s[0])[0], reason)
-                frames[s[0]] = -1
-        if self.ideal:
+                self._drop(ofr, ofr.rx_idx == sender, Reason.ABORTED_BY_TX)
+                state[sender] = -1
+        if self.ideal:  # nor can it hear the frames on the air any more
             for ofr in self.active.values():
-                ofr.mw_at[s[0]] = -abs(ofr.mw_at[s[0]]) if ofr.mw_at[s[0]] else 0.0
+                ofr.mw_at[sender] = -abs(ofr.mw_at[sender])
 
     def _on_air(self, fr: Frame):
         self._start(fr)

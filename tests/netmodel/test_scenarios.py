@@ -1,6 +1,5 @@
 """Scenario geometry and the statistics definitions of the ns-3 harness."""
 
-import numpy as np
 import pytest
 
 from netmodel.config import NetworkConfig
