@@ -112,6 +112,7 @@ class PhyLayer:
         self.mac = None
         self.active: dict[int, Frame] = {}
         self._next_id = 0
+        self._airtime_s: dict[tuple, float] = {}
         f = lambda v: np.full(n, v, dtype=float)  # noqa: E731
         i = lambda v: np.full(n, v, dtype=np.int64)  # noqa: E731
         # MAC view of the medium (ns-3 ChannelAccessManager m_lastTxEnd, m_lastRx, m_lastBusyEnd)
@@ -207,7 +208,10 @@ class PhyLayer:
     def transmit(self, sender: int, wsm, rate: airtime.OfdmRate, psdu_bytes: int, links, position_m=(0.0, 0.0)):
         """Put a frame on the air now; ``links`` = (rx indices, rx dBm) from the Channel."""
         now = self.env.now
-        duration = float(airtime.ppdu_duration_s(psdu_bytes, rate, self.p.rounding))
+        duration = self._airtime_s.get((psdu_bytes, rate.mbps))
+        if duration is None:
+            duration = float(airtime.ppdu_duration_s(psdu_bytes, rate, self.p.rounding))
+            self._airtime_s[psdu_bytes, rate.mbps] = duration
         rx_idx, rx_dbm = links
         mw = dbm_to_mw(rx_dbm)
         mw_at = np.zeros(self.n)

@@ -83,11 +83,13 @@ class Trace:
         self._flush_rows()
         parts = self._batches
         sizes = [np.size(p["node"]) for p in parts]
+        bounds = np.r_[0, np.cumsum(sizes, dtype=np.int64)]
         out = {}
         for c in COLUMNS:
-            dtype = np.float64 if c in _FLOAT else np.int64
-            out[c] = np.concatenate([np.broadcast_to(np.asarray(p[c], dtype=dtype), k) for p, k in zip(parts, sizes)]) \
-                if parts else np.zeros(0, dtype)
+            col = np.empty(int(bounds[-1]), dtype=np.float64 if c in _FLOAT else np.int64)
+            for p, lo, hi in zip(parts, bounds[:-1], bounds[1:]):
+                col[lo:hi] = p[c]
+            out[c] = col
         order = np.argsort(out["time_s"], kind="stable")
         return {c: v[order] for c, v in out.items()}
 

@@ -9,6 +9,7 @@ PSID p-encoded in 1-4 octets, WSM length in 1-2 octets (length/count encoding, Â
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 WSMP_VERSION = 3
 PSID_MAX = 0x10204080 - 1
@@ -75,7 +76,7 @@ class Wsm:
                 f"{total} exceeds WsmMaxLength {self.max_length_bytes}"
             )
 
-    @property
+    @cached_property
     def header_bytes(self) -> int:
         return header_bytes(self.psid, self.payload_bytes, self.extensions)
 
