@@ -9,7 +9,9 @@ a long-range setting (Friis, no preamble detection), where each frame reaches hu
     python bench/netmodel_scaling.py --n 100 300 --duration 2 --settings c
 
 ns-3 times come from tests/data/ns3/C/perf_runs.csv (the lite runs: only the receive counter
-instrumented; Simulator::Run wall time, min over the repetitions); PDR per 50 m bin is compared
+instrumented; Simulator::Run wall time, min over the repetitions), or with ``--ns3-live`` from
+running the harness on this machine in the same run (bench/ns3/run_ns3.py builds it against the
+``ns3`` wheel on first use); PDR per 50 m bin is compared
 with the instrumented ns-3 runs (C/load_pdr_bins.csv, C1000full/load_pdr_bins.csv) when the
 simulated time is the reference's.
 """
@@ -18,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import importlib.util
 from pathlib import Path
 
 
@@ -41,6 +44,14 @@ def ns3_wall_s() -> dict[int, float]:
     return {n: min(v) for n, v in walls.items()}
 
 
+def ns3_live_wall_s(n: int) -> float:
+    """Simulator::Run wall time of one ns-3 lite run of the C setup, measured now."""
+    spec = importlib.util.spec_from_file_location("run_ns3", Path(__file__).resolve().parent / "ns3" / "run_ns3.py")
+    run_ns3 = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(run_ns3)
+    return float(run_ns3.time_load_run(n)["wall_s"])
+
+
 def ns3_pdr_bins(n: int) -> dict[float, float]:
     out = {}
     for folder in ("C", "C1000full"):
@@ -55,6 +66,7 @@ def main(argv=None) -> None:
     ap.add_argument("--duration", type=float, default=10.0, help="s of beaconing (0.2 s drain follows)")
     ap.add_argument("--settings", nargs="+", choices=sorted(SETTINGS), default=["c", "long-range"])
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--ns3-live", action="store_true", help="time ns-3 on this machine instead of the recorded runs")
     args = ap.parse_args(argv)
     ns3 = ns3_wall_s()
     for name in args.settings:
@@ -64,7 +76,9 @@ def main(argv=None) -> None:
         print("|---|---|---|---|---|---|---|---|")
         for n in args.n:
             run = run_load(cfg, n, 10.0, args.duration, 10.0, 300, seed=args.seed, topology="lanes4")
-            ref_wall = ns3.get(n) if name == "c" and args.duration == 10.0 else None
+            ref_wall = None
+            if name == "c" and args.duration == 10.0:
+                ref_wall = ns3_live_wall_s(n) if args.ns3_live else ns3.get(n)
             ratio = f"{ref_wall / run.wall_s:.1f}" if ref_wall else "n/a"
             ref_txt = f"{ref_wall:.1f}" if ref_wall else "n/a"
             d_pdr = "n/a"

@@ -178,7 +178,9 @@ class PhyLayer:
         The span is cut into chunks of constant interference at the starts and ends of the
         other frames on the air; each chunk's bits are judged at that chunk's SINR.
         """
-        others = [g for g in self._near(self.recent, fr) if g is not fr and g.start_s < t_to and g.end_s > t_from]
+        x, y, near2 = fr.x_m, fr.y_m, self._near2
+        others = [g for g in self.recent if g.start_s < t_to and g.end_s > t_from and g is not fr
+                  and (g.x_m - x) ** 2 + (g.y_m - y) ** 2 <= near2]
         own = fr.mw_at[nodes]
         em, noise = self.p.error_model, self.p.noise_mw
         if not others:
