@@ -67,6 +67,7 @@ def main(argv=None) -> None:
     ap.add_argument("--settings", nargs="+", choices=sorted(SETTINGS), default=["c", "long-range"])
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--ns3-live", action="store_true", help="time ns-3 on this machine instead of the recorded runs")
+    ap.add_argument("--ns3-max-n", type=int, default=1000, help="largest N timed live (ns-3 grows as N^2)")
     args = ap.parse_args(argv)
     ns3 = ns3_wall_s()
     for name in args.settings:
@@ -78,7 +79,8 @@ def main(argv=None) -> None:
             run = run_load(cfg, n, 10.0, args.duration, 10.0, 300, seed=args.seed, topology="lanes4")
             ref_wall = None
             if name == "c" and args.duration == 10.0:
-                ref_wall = ns3_live_wall_s(n) if args.ns3_live else ns3.get(n)
+                live = args.ns3_live and n <= args.ns3_max_n
+                ref_wall = ns3_live_wall_s(n) if live else ns3.get(n)
             ratio = f"{ref_wall / run.wall_s:.1f}" if ref_wall else "n/a"
             ref_txt = f"{ref_wall:.1f}" if ref_wall else "n/a"
             d_pdr = "n/a"
