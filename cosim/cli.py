@@ -25,7 +25,7 @@ def _add_plot(sub: argparse._SubParsersAction) -> None:
     dom.add_argument("--out", type=Path, default=Path("domains.png"), help="PNG file to write")
     dom.add_argument("--v-lead", type=float, default=18.0, help="leader speed x3, m/s")
     dom.add_argument("--alpha-t", type=float, default=1.0, help="time-headway factor alpha_T")
-    dom.add_argument("--x1-max", type=float, default=200.0, help="top of the x1 axis, m")
+    dom.add_argument("--x1-max", type=float, default=320.0, help="top of the x1 axis, m")
     dom.add_argument("--emergency", choices=["paper", "stopping"], default="paper",
                      help="Delta E as printed, or the corrected stopping-distance variant")
     dom.set_defaults(func=_plot_domains)

@@ -20,24 +20,20 @@ import math
 from dataclasses import replace
 from multiprocessing import Pool
 
-from experiments.ideal_platoon import (CALIBRATED_AUTOMATON, CALIBRATED_VDT, compare,
-                                        paper_holds)
+from experiments.ideal_platoon import START_AUTOMATON, START_VDT, compare, paper_holds
 from vehicles import AutomatonParams, VdtParams
 
-RECOMMENDED_AUTOMATON = CALIBRATED_AUTOMATON
-RECOMMENDED_VDT = CALIBRATED_VDT
 
 EMERGENCY = ("paper", "stopping")
-START = dict(c_s=0.1, c_r=0.1, t_d=4.0, gamma=2.0, alpha_t_max=2.0, alpha_t_0=0.2)
-"""The start values of docs/PARAMETERS.md where they differ from the recommended set."""
+START = {**START_AUTOMATON, **START_VDT}
+"""The start values of PARAMETERS.md where they differ from the recommended set (the defaults)."""
 
 
 def recommended(emergency: str = "paper", **changes) -> tuple[AutomatonParams, VdtParams]:
     """The recommended parameter pair, with ``changes`` applied (fields of either dataclass)."""
     a_fields = set(AutomatonParams.__dataclass_fields__)
-    a = {**RECOMMENDED_AUTOMATON, "emergency": emergency,
-         **{k: v for k, v in changes.items() if k in a_fields}}
-    v = {**RECOMMENDED_VDT, **{k: x for k, x in changes.items() if k not in a_fields}}
+    a = {"emergency": emergency, **{k: v for k, v in changes.items() if k in a_fields}}
+    v = {k: x for k, x in changes.items() if k not in a_fields}
     return AutomatonParams(**a), VdtParams(**v)
 
 
@@ -83,8 +79,8 @@ def _label(changes: dict) -> str:
 
 def _keep_cr(changes: dict) -> dict:
     """Lower c_r to c_s where a change of c_s would break c_s >= c_r."""
-    c_s = changes.get("c_s", RECOMMENDED_AUTOMATON["c_s"])
-    if "c_r" not in changes and c_s < RECOMMENDED_AUTOMATON["c_r"]:
+    c_s = changes.get("c_s", AutomatonParams.c_s)
+    if "c_r" not in changes and c_s < AutomatonParams.c_r:
         return {**changes, "c_r": c_s}
     return changes
 
@@ -120,9 +116,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     ap.add_argument("--quick", action="store_true", help="skip the 0.01 s runs")
     args = ap.parse_args(argv)
-    print("Recommended: AutomatonParams(" + ", ".join(
-        f"{k}={v}" for k, v in RECOMMENDED_AUTOMATON.items()) + "), VdtParams(" + ", ".join(
-        f"{k}={v}" for k, v in RECOMMENDED_VDT.items()) + "); other fields at package defaults.")
+    print(f"Recommended (the package defaults): {AutomatonParams()}, {VdtParams()}")
     print("claims: a no collision, b VDT brakes >= 2 s earlier, c reaccel < 100 s with VDT and"
           " > 100 s without, d VDT oscillations fewer-or-equal and smaller-or-equal.\n")
     tables = jobs(args.quick)

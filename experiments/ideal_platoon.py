@@ -14,8 +14,9 @@ Scenario (``docs/calibration.md``):
 * plant: exact kinematics (``vehicles.advance``, speed in [0, v_max]) with the command held over
   the sample step.
 
-``python -m experiments.ideal_platoon [--calibrated] [--gamma G] [--c-s C] ...`` prints VDT on
-against VDT off (package defaults, or the calibrated set with ``--calibrated``).
+``python -m experiments.ideal_platoon [--start-values] [--gamma G] [--c-s C] ...`` prints VDT on
+against VDT off (package defaults, which are the calibrated set, or PARAMETERS.md's start values
+with ``--start-values``).
 """
 from __future__ import annotations
 
@@ -40,10 +41,10 @@ OSC_SMOOTH_S = 1.0  # s: speeds are averaged over this window first, so that com
 # (a sliding motion along a threshold, reported apart as ``chatter``) does not count as swings
 BRAKE_EARLIER_S = 2.0  # s: claim (b) needs VDT to brake at least this much earlier
 
-CALIBRATED_AUTOMATON = dict(c_s=0.275, c_r=0.25, t_d=8.0)
-"""AutomatonParams fields the calibration changes from the start values (docs/calibration.md)."""
-CALIBRATED_VDT = dict(gamma=4.0, alpha_t_max=1.5, alpha_t_0=0.65, include_self=False)
-"""VdtParams fields the calibration changes from (or pins against) the start values."""
+START_AUTOMATON = dict(c_s=0.1, c_r=0.1, t_d=4.0)
+"""The start values of PARAMETERS.md where the calibrated package defaults differ from them."""
+START_VDT = dict(gamma=2.0, alpha_t_max=2.0, alpha_t_0=0.2)
+"""Likewise for VdtParams (docs/calibration.md)."""
 
 
 def leader_schedule(t_s: float) -> float:
@@ -241,9 +242,9 @@ def paper_holds(on: dict[str, float], off: dict[str, float]) -> dict[str, bool]:
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m experiments.ideal_platoon", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--calibrated", action="store_true",
-                   help="start from the calibrated set of docs/calibration.md instead of the "
-                        "package defaults; options given explicitly still override it")
+    p.add_argument("--start-values", action="store_true",
+                   help="start from PARAMETERS.md's start values instead of the calibrated "
+                        "package defaults; options given explicitly still override them")
     for f in fields(AutomatonParams):
         opt = "--" + f.name.replace("_", "-")
         if f.name == "emergency":
@@ -266,8 +267,8 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> None:
     args = _parser().parse_args(argv)
-    a_kw = dict(CALIBRATED_AUTOMATON) if args.calibrated else {}
-    v_kw = dict(CALIBRATED_VDT) if args.calibrated else {}
+    a_kw = dict(START_AUTOMATON) if args.start_values else {}
+    v_kw = dict(START_VDT) if args.start_values else {}
     for f in fields(AutomatonParams):
         if getattr(args, f.name) is not None:
             a_kw[f.name] = getattr(args, f.name)

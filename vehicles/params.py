@@ -57,10 +57,10 @@ class AutomatonParams:
     length: float = 5.0
     min_gap: float = 2.5
     lam: float = 2.0
-    c_r: float = 0.1
-    c_s: float = 0.1
+    c_r: float = 0.25
+    c_s: float = 0.275
     c_c: float = 15.0
-    t_d: float = 4.0
+    t_d: float = 8.0
     g: float = 500.0
     alpha1: float = 0.3
     alpha2: float = 0.2

@@ -27,9 +27,9 @@ class VdtParams:
     """
 
     enabled: bool = True
-    gamma: float = 2.0
-    alpha_t_max: float = 2.0
-    alpha_t_0: float = 0.2
+    gamma: float = 4.0
+    alpha_t_max: float = 1.5
+    alpha_t_0: float = 0.65
     staleness_s: float = 1.0
     include_self: bool = False
 

@@ -17,7 +17,7 @@ MODE_NAMES = ["q1 free driving", "q2 following I", "q3 following II", "q4 closin
 
 
 def plot_domains(out: Path, params: AutomatonParams, v_lead_mps: float = 18.0,
-                 alpha_t: float = 1.0, x1_max_m: float = 200.0, resolution: int = 800) -> Path:
+                 alpha_t: float = 1.0, x1_max_m: float = 320.0, resolution: int = 800) -> Path:
     """Draw the domains at leader speed ``v_lead_mps`` (x2 from v_lead - v_max to v_lead)."""
     if not 0.0 <= v_lead_mps <= params.v_max:
         raise ValueError(f"v_lead = {v_lead_mps!r} violates 0 <= v_lead <= v_max = {params.v_max:g}")

@@ -42,10 +42,11 @@ def test_stale_knowledge_is_dropped_and_only_vehicles_ahead_count():
 
 
 def test_command_uses_sensing_as_the_paper_state():
-    c = make(vdt=VdtParams(enabled=False))
+    start = AutomatonParams(c_r=0.1, c_s=0.1, t_d=4.0)  # PARAMETERS.md start values
+    c = make(params=start, vdt=VdtParams(enabled=False))
     s = Sensing(0.0, 100.0, 24.0, gap_m=75.0, rel_speed_mps=-4.0)  # x1 = 75 + 5 = 80
     cmd = c.step(s)
-    assert (cmd.u_mps2, cmd.mode) == control(80.0, -4.0, 20.0, P)
+    assert (cmd.u_mps2, cmd.mode) == control(80.0, -4.0, 20.0, start)
     assert cmd.mode is Mode.Q2 and cmd.alpha_t == 1.0 and math.isnan(cmd.knowledge_age_s)
 
 

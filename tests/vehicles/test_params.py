@@ -35,10 +35,10 @@ def test_violation_names_field_value_and_constraint(field, value, needle):
 
 
 def test_g_is_checked_against_the_largest_alpha_t():
-    p = AutomatonParams()  # G = 500 > 7.5 + 2*4*36 = 295.5
-    p.check_g(2.0)
-    with pytest.raises(ValueError, match="alpha_t_max = 4"):
-        p.check_g(4.0)
+    p = AutomatonParams()  # G = 500 > 7.5 + 1.5*8*36 = 439.5
+    p.check_g(1.5)
+    with pytest.raises(ValueError, match="alpha_t_max = 2"):
+        p.check_g(2.0)
 
 
 @pytest.mark.parametrize("field, value, needle", [

@@ -11,12 +11,14 @@ from tests.vehicles.closed_loop import run_pair
 
 PAPER = AutomatonParams()
 STOP = AutomatonParams(emergency="stopping")
+START = dict(c_r=0.1, c_s=0.1, t_d=4.0)  # PARAMETERS.md start values, where the defaults differ
+DEFAULTS_AT_33 = [-20.64, -22.56, -12.42, -13.66, -15.75]  # the same stop, calibrated defaults
 BRAKE = lambda t, v: -3.0
 
 
 def emergency_stop_from_band(p, v0, fractions, guard, step_s):
     """Margin x1 - s_n when the leader brakes at a_max to standstill from the band at v0."""
-    t = thresholds(0.0, 0.0, v0, PAPER)
+    t = thresholds(0.0, 0.0, v0, p)
     x1 = t.R + np.asarray(fractions) * (t.S - t.R)
     v = np.full_like(x1, v0)
     margin, *_ = run_pair(x1, v, v.copy(), p, step_s, 60.0, BRAKE, guard=guard)
@@ -24,14 +26,19 @@ def emergency_stop_from_band(p, v0, fractions, guard, step_s):
 
 
 def test_counterexample_printed_delta_e_ends_inside_s_n():
-    # continuous-time limit (step 1 ms, no guard): 15 to 30 m inside s_n at 33 m/s, 5 to 13 m at 18 m/s
+    # continuous-time limit (step 1 ms, no guard), start values: 15 to 30 m inside s_n at 33 m/s,
+    # 5 to 13 m at 18 m/s, as the independent check of PARAMETERS.md found
     f = np.linspace(0.0, 1.0, 5)
-    at33 = emergency_stop_from_band(PAPER, 33.0, f, guard=False, step_s=1e-3)
-    at18 = emergency_stop_from_band(PAPER, 18.0, f, guard=False, step_s=1e-3)
+    start = AutomatonParams(**START)
+    at33 = emergency_stop_from_band(start, 33.0, f, guard=False, step_s=1e-3)
+    at18 = emergency_stop_from_band(start, 18.0, f, guard=False, step_s=1e-3)
     np.testing.assert_allclose(at33, [-15.76, -29.41, -29.51, -26.61, -28.24], atol=0.05)
     np.testing.assert_allclose(at18, [-4.65, -9.57, -11.48, -11.98, -12.92], atol=0.05)
+    # the calibrated defaults fail too
+    np.testing.assert_allclose(emergency_stop_from_band(PAPER, 33.0, f, guard=False, step_s=1e-3),
+                               DEFAULTS_AT_33, atol=0.05)
     # the sampling guard does not rescue the printed formula: its Delta E is the wrong bound
-    assert np.all(emergency_stop_from_band(PAPER, 33.0, f, guard=True, step_s=0.1) < -10)
+    assert np.all(emergency_stop_from_band(start, 33.0, f, guard=True, step_s=0.1) < -10)
 
 
 @pytest.mark.parametrize("step_s", [1e-3, 0.01, 0.1])
@@ -113,8 +120,9 @@ def test_stopping_variant_is_safe_property(v_l, v_f, extra, segments, alphas, st
 
 
 def test_guard_brakes_one_step_early():
-    # q1 (accelerating) now, but after 0.1 s behind a leader braking at a_max the gap would be
-    # below Delta E (52.99 m): the guard brakes now
+    # start values, q1 (accelerating) now, but after 0.1 s behind a leader braking at a_max the
+    # gap would be below Delta E (52.99 m): the guard brakes now
+    STOP = AutomatonParams(emergency="stopping", **START)
     x1, x2, x3 = 55.38, -11.37, 6.32
     assert control(x1, x2, x3, STOP, 0.2) == (3.0, Mode.Q1)
     assert sampled_control(x1, x2, x3, STOP, 0.2, 0.1) == (-3.0, Mode.Q5, True)

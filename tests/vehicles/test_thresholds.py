@@ -1,12 +1,13 @@
-"""Hand-computed thresholds and control laws (default parameters: a_max 3, lambda 2, c_r = c_s
-= 0.1, c_c 15, T_D 4, s_n 7.5, v_des 36, G 500, alpha1 0.3, alpha2 0.2, alpha4 1, eps 0.2)."""
+"""Hand-computed thresholds and control laws (PARAMETERS.md start values: a_max 3, lambda 2,
+c_r = c_s = 0.1, c_c 15, T_D 4, s_n 7.5, v_des 36, G 500, alpha1 0.3, alpha2 0.2, alpha4 1,
+eps 0.2)."""
 import numpy as np
 import pytest
 
 from vehicles import AutomatonParams, Mode, classify, control, thresholds
 
-P = AutomatonParams()
-STOP = AutomatonParams(emergency="stopping")
+P = AutomatonParams(c_r=0.1, c_s=0.1, t_d=4.0)
+STOP = AutomatonParams(c_r=0.1, c_s=0.1, t_d=4.0, emergency="stopping")
 approx = lambda x: pytest.approx(x, abs=1e-9)
 
 

@@ -18,7 +18,7 @@ def test_variation_coefficient_by_hand():
 
 
 def test_exact_step_by_hand():
-    vdt = Vdt(VdtParams(gamma=2.0))
+    vdt = Vdt(VdtParams(gamma=2.0, alpha_t_max=2.0))
     speeds = [30.0, 20.0, 10.0]
     b = 2.0 * math.sqrt(200 / 3) / 20  # own 25 > mean 20: sign +1
     assert vdt.update(0.0, 25.0, speeds).alpha_t == 1.0
@@ -30,7 +30,8 @@ def test_exact_step_by_hand():
 
 def test_rises_when_faster_falls_when_slower():
     ahead = [30.0, 24.0, 18.0]  # mean 24
-    up, down = Vdt(VdtParams()), Vdt(VdtParams())
+    wide = VdtParams(gamma=2.0, alpha_t_max=2.0, alpha_t_0=0.2)  # bounds not reached in 5 s
+    up, down = Vdt(wide), Vdt(wide)
     a_up = [up.update(0.1 * k, 28.0, ahead).alpha_t for k in range(50)]
     a_down = [down.update(0.1 * k, 20.0, ahead).alpha_t for k in range(50)]
     assert np.all(np.diff(a_up) > 0) and a_up[-1] > 1.3
