@@ -73,10 +73,11 @@ class Network:
     def _transmit(self, node, pending):
         wsm, now = pending.wsm, self.env.now
         idx, rx_dbm, _dist, weak_idx, weak_dbm = self.channel.links(node, wsm.tx_power_dbm, self.rng)
-        self.trace.event(Kind.TX_START, now, node, wsm.source, wsm.serial, delay_s=now - pending.enqueued_s)
+        self.trace.event(Kind.TX_START, now, node, wsm.source, wsm.serial, delay_s=now - pending.enqueued_s,
+                         sender=node, hops=wsm.hop_count + 1)
         if weak_idx.size:
             self.trace.events(Kind.RX_FAILED, now, weak_idx, wsm.source, wsm.serial, weak_dbm,
-                              reason=Reason.BELOW_SENSITIVITY)
+                              reason=Reason.BELOW_SENSITIVITY, sender=node, hops=wsm.hop_count + 1)
         self.phy.transmit(node, wsm, self.rate, pending.psdu_bytes, (idx, rx_dbm), self.channel.positions_m[node])
 
     def _deliver(self, nodes, fr):

@@ -203,8 +203,9 @@ class PhyLayer:
         """Trace rx_failed for the receivers ``sel`` (bool mask or indices into fr.rx_idx)."""
         if self.trace.wants(Kind.RX_FAILED):
             nodes = fr.rx_idx[sel]
-            self.trace.events(Kind.RX_FAILED, self.env.now, nodes, fr.sender, fr.wsm.serial,
-                              fr.rx_dbm[sel], self._sinr_db(fr, nodes), reason=reason)
+            self.trace.events(Kind.RX_FAILED, self.env.now, nodes, fr.wsm.source, fr.wsm.serial,
+                              fr.rx_dbm[sel], self._sinr_db(fr, nodes), reason=reason,
+                              sender=fr.sender, hops=fr.wsm.hop_count + 1)
 
     # -- a frame on the air --------------------------------------------------------------------
     def transmit(self, sender: int, wsm, rate: airtime.OfdmRate, psdu_bytes: int, links, position_m=(0.0, 0.0)):
@@ -367,8 +368,9 @@ class PhyLayer:
     def _delivered(self, fr: Frame, sel):
         nodes = fr.rx_idx[sel]
         if self.trace.wants(Kind.RX_OK):
-            self.trace.events(Kind.RX_OK, self.env.now, nodes, fr.sender, fr.wsm.serial, fr.rx_dbm[sel],
-                              self._sinr_db(fr, nodes), self.env.now - fr.wsm.generated_s)
+            self.trace.events(Kind.RX_OK, self.env.now, nodes, fr.wsm.source, fr.wsm.serial, fr.rx_dbm[sel],
+                              self._sinr_db(fr, nodes), self.env.now - fr.wsm.generated_s,
+                              sender=fr.sender, hops=fr.wsm.hop_count + 1)
         self.mac.received(nodes, fr)
 
     def busy_ratio(self):

@@ -1,8 +1,11 @@
 """Event trace of a simulation: one row per event, accumulated as columns, written as Parquet.
 
-Columns: kind, time_s, node, source, serial, rx_power_dbm, sinr_db, delay_s, reason.
-``node`` is where the event happens (the receiver for rx events), ``source`` the WSM's origin.
-Missing values are NaN (floats) or -1 (integers); ``reason`` is empty unless the event failed.
+Columns: kind, time_s, node, source, serial, rx_power_dbm, sinr_db, delay_s, reason, sender, hops.
+``node`` is where the event happens (the receiver for rx events), ``source`` the WSM's origin,
+``sender`` the node that transmitted the copy (the source or a relay), ``hops`` the number of
+transmissions the copy has travelled. Missing values are NaN (floats) or -1 (integers);
+``reason`` is empty unless the event failed. Network-layer verdicts (``netmodel.messaging``):
+forwarded, duplicate_dropped, stale_dropped, budget_dropped, lost (impairment), delivered.
 """
 
 from __future__ import annotations
@@ -21,6 +24,11 @@ class Kind(IntEnum):
     RX_OK = 5
     RX_FAILED = 6
     DELIVERED = 7
+    FORWARDED = 8
+    DUPLICATE_DROPPED = 9
+    STALE_DROPPED = 10
+    BUDGET_DROPPED = 11
+    LOST = 12
 
 
 class Reason(IntEnum):
@@ -39,8 +47,9 @@ class Reason(IntEnum):
 
 
 _FLOAT = ("time_s", "rx_power_dbm", "sinr_db", "delay_s")
-_INT = ("kind", "node", "source", "serial", "reason")
-COLUMNS = ("kind", "time_s", "node", "source", "serial", "rx_power_dbm", "sinr_db", "delay_s", "reason")
+_INT = ("kind", "node", "source", "serial", "reason", "sender", "hops")
+COLUMNS = ("kind", "time_s", "node", "source", "serial", "rx_power_dbm", "sinr_db", "delay_s", "reason",
+           "sender", "hops")
 
 
 class Trace:
@@ -55,13 +64,14 @@ class Trace:
         return self.kinds is None or kind in self.kinds
 
     def event(self, kind, time_s, node, source=-1, serial=-1, rx_power_dbm=np.nan, sinr_db=np.nan,
-              delay_s=np.nan, reason=Reason.NONE):
+              delay_s=np.nan, reason=Reason.NONE, sender=-1, hops=-1):
         """Record one event (scalars)."""
         if self.kinds is None or kind in self.kinds:
-            self._rows.append((kind, time_s, node, source, serial, rx_power_dbm, sinr_db, delay_s, reason))
+            self._rows.append((kind, time_s, node, source, serial, rx_power_dbm, sinr_db, delay_s, reason,
+                               sender, hops))
 
     def events(self, kind, time_s, node, source, serial, rx_power_dbm=np.nan, sinr_db=np.nan,
-               delay_s=np.nan, reason=Reason.NONE):
+               delay_s=np.nan, reason=Reason.NONE, sender=-1, hops=-1):
         """Record one event per element of ``node`` (arrays; scalars are broadcast)."""
         if not (self.kinds is None or kind in self.kinds):
             return
@@ -70,7 +80,8 @@ class Trace:
             return
         self._flush_rows()
         self._batches.append(dict(kind=kind, time_s=time_s, node=node, source=source, serial=serial,
-                                  rx_power_dbm=rx_power_dbm, sinr_db=sinr_db, delay_s=delay_s, reason=reason))
+                                  rx_power_dbm=rx_power_dbm, sinr_db=sinr_db, delay_s=delay_s, reason=reason,
+                                  sender=sender, hops=hops))
 
     def _flush_rows(self):
         if self._rows:

@@ -169,7 +169,7 @@ def test_trace_to_parquet(tmp_path):
     net.trace.write_parquet(path)
     table = pq.read_table(path)
     assert table.column_names == ["kind", "time_s", "node", "source", "serial", "rx_power_dbm", "sinr_db",
-                                  "delay_s", "reason"]
+                                  "delay_s", "reason", "sender", "hops"]
     assert table.column("kind").to_pylist()[:3] == ["generated", "enqueued", "tx_start"]
 
 
