@@ -6,14 +6,15 @@ value raises ``ConfigError`` naming the full key, the value and what is allowed.
 ``profile = "standard"`` takes defaults from the standards (80211p-reference.md §8);
 ``profile = "ns3-3.44"`` takes every default from the ns-3 3.44 reference harness
 (shared/reference/ns3/RESULTS.md "Common settings"); keys given explicitly win in both.
-Sub-tables not implemented yet (``relay``, ``budget``, ``impairment``) are rejected by name.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from typing import Any, Callable
+
+from .impairment import GilbertElliott
 
 PROFILES = ("standard", "ns3-3.44")
 
@@ -217,11 +218,78 @@ class MacConfig:
     wsmp_header: bool
 
 
-PLANNED_SECTIONS = ("relay", "budget", "impairment")
+RELAY_KEYS = {
+    "policy": Key("str", "none", check=one_of("none", "flooding", "distance")),
+    "max_hops": Key("int", 10, check=between(1, 255)),
+    "processing_delay_s": Key("float", 1e-3, check=between(0.0, 10.0)),
+    "assessment_delay_s": Key("float", 5e-3, check=between(0.0, 10.0)),
+    "direction": Key("str", "any", check=one_of("any", "backward")),
+    "dedup_window_s": Key("float", 1.0, check=positive),
+    "range_m": Key("float", None, check=positive),
+}
+
+
+@dataclass(frozen=True)
+class RelayConfig:
+    """``[network.relay]``: forwarding policy, hop limit (transmissions), delays (s), direction,
+    duplicate-discovery window (s), and the nominal range of the distance policy (m; default
+    ``network.propagation.range_m``). See ``netmodel.messaging``."""
+
+    policy: str
+    max_hops: int
+    processing_delay_s: float
+    assessment_delay_s: float
+    direction: str
+    dedup_window_s: float
+    range_m: float | None
+
+
+BUDGET_KEYS = {
+    "road_safety_s": Key("float", 0.1, check=positive),
+    "traffic_efficiency_s": Key("float", 0.5, check=positive),
+}
+
+
+@dataclass(frozen=True)
+class BudgetConfig:
+    """``[network.budget]``: end-to-end delay budget per message class, s (road safety 100 ms,
+    traffic efficiency 500 ms: ETSI TR 102 638 as quoted by the paper)."""
+
+    road_safety_s: float
+    traffic_efficiency_s: float
+
+    @property
+    def budgets_s(self) -> dict[str, float]:
+        return {"road_safety": self.road_safety_s, "traffic_efficiency": self.traffic_efficiency_s}
+
+
+IMPAIRMENT_KEYS = {
+    "delay_model": Key("str", "constant", check=one_of("none", "constant", "uniform", "exponential")),
+    "delay_s": Key("float", 0.0, check=between(0.0, 3600.0)),
+    "loss_model": Key("str", "bernoulli", check=one_of("none", "bernoulli", "gilbert_elliott")),
+    "loss_rate": Key("float", 0.0, check=lambda v: None if 0.0 <= v < 1.0 else "must be in [0, 1)"),
+    "burst_length": Key("float", 1.0, check=lambda v: None if v >= 1.0 else "must be >= 1 (messages)"),
+}
+
+
+@dataclass(frozen=True)
+class ImpairmentConfig:
+    """``[network.impairment]``: extra one-way delay (mean ``delay_s``; constant, uniform on
+    [0, 2·delay_s] or exponential) and loss (Bernoulli, or Gilbert-Elliott per link with mean
+    ``loss_rate`` and mean burst length ``burst_length`` messages) between network and
+    application. See ``netmodel.impairment``."""
+
+    delay_model: str
+    delay_s: float
+    loss_model: str
+    loss_rate: float
+    burst_length: float
+
 
 SECTIONS = {"radio": (RadioConfig, RADIO_KEYS), "propagation": (PropagationConfig, PROPAGATION_KEYS),
-            "mac": (MacConfig, MAC_KEYS)}
-"""Implemented sub-tables of ``[network]``; relay, budget and impairment are added here."""
+            "mac": (MacConfig, MAC_KEYS), "relay": (RelayConfig, RELAY_KEYS),
+            "budget": (BudgetConfig, BUDGET_KEYS), "impairment": (ImpairmentConfig, IMPAIRMENT_KEYS)}
+"""The sub-tables of ``[network]``."""
 
 
 @dataclass(frozen=True)
@@ -232,6 +300,9 @@ class NetworkConfig:
     radio: RadioConfig = None
     propagation: PropagationConfig = None
     mac: MacConfig = None
+    relay: RelayConfig = None
+    budget: BudgetConfig = None
+    impairment: ImpairmentConfig = None
 
     @classmethod
     def from_dict(cls, table: dict | None = None, prefix: str = "network") -> "NetworkConfig":
@@ -239,9 +310,6 @@ class NetworkConfig:
         profile = table.pop("profile", "standard")
         if profile not in PROFILES:
             raise ConfigError(f"{prefix}.profile = {profile!r}: must be one of {', '.join(map(repr, PROFILES))}")
-        planned = sorted(set(table) & set(PLANNED_SECTIONS))
-        if planned:
-            raise ConfigError(f"{prefix}.{planned[0]}: not supported yet by this version of netmodel")
         unknown = sorted(set(table) - set(SECTIONS))
         if unknown:
             raise ConfigError(
@@ -252,6 +320,14 @@ class NetworkConfig:
             name: _build(kls, f"{prefix}.{name}", table.get(name), profile, keys, **derived.get(name, {}))
             for name, (kls, keys) in SECTIONS.items()
         }
+        if parts["relay"].range_m is None:
+            parts["relay"] = replace(parts["relay"], range_m=parts["propagation"].range_m)
+        imp = parts["impairment"]
+        if imp.loss_model == "gilbert_elliott":
+            try:
+                GilbertElliott.from_mean(imp.loss_rate, imp.burst_length)
+            except ValueError as err:
+                raise ConfigError(f"{prefix}.impairment.{err}") from None
         return cls(profile=profile, **parts)
 
     def to_dict(self) -> dict:

@@ -19,6 +19,7 @@ from . import airtime, frames
 from .channel import Channel
 from .config import NetworkConfig
 from .mac import Mac
+from .messaging import Messaging
 from .phy import PhyLayer, PhyParams
 from .propagation import Disk, fading_from_config, path_loss_from_config
 from .trace import Kind, Reason, Trace
@@ -33,7 +34,6 @@ class Network:
         self.env, self.config = env, config
         self.rng = rng if rng is not None else np.random.default_rng(seed)
         self.trace = trace if trace is not None else Trace()
-        self.on_deliver = on_deliver  # (node, wsm, time_s) for every WSM delivered
         radio = config.radio
         self.rate = airtime.rate(radio.data_rate_mbps)
         path_loss = path_loss_from_config(config.propagation, radio.frequency_hz)
@@ -46,6 +46,9 @@ class Network:
                        self._transmit, self._deliver)
         self.phy.mac = self.mac
         self.serials = SerialCounter()
+        relay_rng, impairment_rng = self.rng.spawn(2)  # the radio's random stream stays the same
+        self.messaging = Messaging(self, config.relay, config.budget, config.impairment, relay_rng,
+                                   impairment_rng, on_deliver)
 
     @property
     def n(self) -> int:
@@ -58,17 +61,25 @@ class Network:
         self.channel.set_positions(positions_m)
 
     def send(self, node: int, payload_bytes: int, psid: int = PSID_BSM, hop_count: int = 0,
-             generated_s: float | None = None, access_category: str | None = None) -> Wsm:
+             generated_s: float | None = None, access_category: str | None = None,
+             message_class: str = "road_safety") -> Wsm:
         """Generate a WSM at ``node`` now and queue it for broadcast; returns the WSM."""
-        radio, mac = self.config.radio, self.config.mac
+        radio = self.config.radio
         wsm = Wsm(source=node, serial=self.serials.next(node),
                   generated_s=self.env.now if generated_s is None else generated_s,
                   payload_bytes=payload_bytes, psid=psid, channel=radio.channel,
-                  data_rate_mbps=radio.data_rate_mbps, tx_power_dbm=radio.tx_power_dbm, hop_count=hop_count)
+                  data_rate_mbps=radio.data_rate_mbps, tx_power_dbm=radio.tx_power_dbm, hop_count=hop_count,
+                  message_class=message_class)
         self.trace.event(Kind.GENERATED, self.env.now, node, node, wsm.serial)
+        self.messaging.originated(node, wsm)
+        self.enqueue(node, wsm, access_category)
+        return wsm
+
+    def enqueue(self, node: int, wsm: Wsm, access_category: str | None = None) -> None:
+        """Queue ``wsm`` (an original or a relayed copy) at ``node``'s MAC for broadcast."""
+        mac = self.config.mac
         msdu = wsm.wire_bytes if mac.wsmp_header else wsm.payload_bytes
         self.mac.stations[node].enqueue(access_category or mac.access_category, wsm, frames.psdu_bytes(msdu))
-        return wsm
 
     def _transmit(self, node, pending):
         wsm, now = pending.wsm, self.env.now
@@ -81,11 +92,7 @@ class Network:
         self.phy.transmit(node, wsm, self.rate, pending.psdu_bytes, (idx, rx_dbm), self.channel.positions_m[node])
 
     def _deliver(self, nodes, fr):
-        now, wsm = self.env.now, fr.wsm
-        self.trace.events(Kind.DELIVERED, now, nodes, wsm.source, wsm.serial, delay_s=now - wsm.generated_s)
-        if self.on_deliver is not None:
-            for node in nodes:
-                self.on_deliver(int(node), wsm, now)
+        self.messaging.received(nodes, fr)
 
     def busy_ratio(self):
         """Per-node (RX + CCA busy, including own TX) shares of the busy window, up to now."""

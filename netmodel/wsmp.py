@@ -21,6 +21,8 @@ WSM_MAX_LENGTH_BYTES = 1400
 EXTENSION_ELEMENT_BYTES = 3
 """Element ID + length + 1-octet value (channel number 15, data rate 16, tx power used 4)."""
 SERIAL_MODULUS = 1 << 16
+MESSAGE_CLASSES = ("road_safety", "traffic_efficiency")
+"""Classes with their own delay budget (``[network.budget]``)."""
 
 
 class WsmTooLong(ValueError):
@@ -65,8 +67,12 @@ class Wsm:
     hop_count: int = 0
     extensions: bool = False
     max_length_bytes: int = WSM_MAX_LENGTH_BYTES
+    message_class: str = "road_safety"
 
     def __post_init__(self):
+        if self.message_class not in MESSAGE_CLASSES:
+            raise ValueError(f"message_class = {self.message_class!r}: must be one of "
+                             f"{', '.join(map(repr, MESSAGE_CLASSES))}")
         if self.payload_bytes < 0:
             raise ValueError(f"payload_bytes must be >= 0, not {self.payload_bytes}")
         total = self.header_bytes + self.payload_bytes
