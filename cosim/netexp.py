@@ -4,6 +4,8 @@
 * ``cosim netexp load``: N periodic beaconing nodes on a line or 4 lanes; writes pdr_bins.csv,
   delay.csv, cbr.csv (the column names of the ns-3 3.44 reference files load_pdr_bins.csv,
   load_delay.csv, load_cbr.csv) and perf.csv (wall time) to the output folder.
+* ``cosim netexp relay``: N nodes on a line, the first broadcasts, relays carry it along;
+  writes relay.csv (one row per receiver) and messages.parquet (the trace) to the output folder.
 
 The network comes from the ``[network]`` table of the ``--config`` TOML file (an empty file gives
 the standard defaults).
@@ -20,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from netmodel.config import NetworkConfig
-from netmodel.scenarios import TOPOLOGIES, run_load, run_pdr, summarize_load
+from netmodel.scenarios import TOPOLOGIES, run_load, run_pdr, run_relay, summarize_load
 
 
 def load_network_config(path: Path) -> NetworkConfig:
@@ -96,6 +98,25 @@ def cmd_load(args: argparse.Namespace) -> int:
     return 0
 
 
+def _at_least(lo: float, kind=int):
+    def parse(text: str):
+        value = kind(text)
+        if not value >= lo:
+            raise argparse.ArgumentTypeError(f"{value!r}: must be >= {lo:g}")
+        return value
+    return parse
+
+
+def cmd_relay(args: argparse.Namespace) -> int:
+    cfg = load_network_config(args.config)
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows, trace = run_relay(cfg, args.n, args.spacing, args.messages, args.payload, args.interval, args.seed)
+    _write_csv(args.out / "relay.csv", rows)
+    trace.write_parquet(args.out / "messages.parquet")
+    print(f"wrote {args.out}/relay.csv, messages.parquet")
+    return 0
+
+
 def register(subparsers) -> None:
     """Add the ``netexp`` command (sub-commands ``pdr`` and ``load``) to a ``cosim`` subparsers object."""
     netexp = subparsers.add_parser("netexp", help="network-only experiments (PDR vs distance, load)")
@@ -124,3 +145,14 @@ def register(subparsers) -> None:
     load.add_argument("--seed", type=int, default=1)
     load.add_argument("--out", type=Path, default=Path("netexp-load"), help="folder to write")
     load.set_defaults(func=cmd_load)
+
+    relay = sub.add_parser("relay", help="a line of nodes: the first broadcasts, relays carry it along")
+    relay.add_argument("--config", type=Path, required=True, help="TOML file with a [network] table")
+    relay.add_argument("--n", type=_at_least(2), default=5, help="number of nodes (>= 2)")
+    relay.add_argument("--spacing", type=_at_least(1e-3, float), default=500.0, help="spacing, m")
+    relay.add_argument("--messages", type=_at_least(1), default=100, help="messages from the first node")
+    relay.add_argument("--interval", type=_at_least(1e-6, float), default=0.1, help="between messages, s")
+    relay.add_argument("--payload", type=_at_least(0), default=300, help="WSM payload, octets")
+    relay.add_argument("--seed", type=int, default=1)
+    relay.add_argument("--out", type=Path, default=Path("netexp-relay"), help="folder to write")
+    relay.set_defaults(func=cmd_relay)

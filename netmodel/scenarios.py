@@ -193,3 +193,46 @@ def summarize_load(runs: list[LoadRun], key: dict, window_s: str) -> LoadSummary
                         cbr_incl_own_tx_mean_middle_half=busy_tx_mid.mean(), generated=generated,
                         transmitted=transmitted, not_transmitted=generated - transmitted))
     return out
+
+
+RELAY_COLUMNS = ("distance_m", "sent", "delivered", "pdr", "hops_min", "hops_max", "delay_mean_ms",
+                 "delay_p95_ms", "delay_max_ms", "duplicates_suppressed", "budget_drops")
+
+
+def run_relay(config: NetworkConfig, n: int, spacing_m: float, messages: int, payload_bytes: int = 300,
+              interval_s: float = 0.1, seed: int = 1) -> tuple[list[dict], Trace]:
+    """The first node (at the front, x = (n-1)·spacing) broadcasts ``messages`` WSMs, one every
+    ``interval_s``; the others stand behind it at i·spacing and relay as configured.
+
+    Returns one row per receiver (``RELAY_COLUMNS``, delays in ms over delivered messages) and
+    the trace.
+    """
+    env = simpy.Environment()
+    x = (n - 1 - np.arange(n)) * spacing_m
+    net = Network(env, config, np.c_[x, np.zeros(n)], seed=seed)
+
+    def source():
+        for _ in range(messages):
+            net.send(0, payload_bytes)
+            yield env.timeout(interval_s)
+
+    env.process(source())
+    env.run()
+    c = net.trace.columns()
+    from_source = c["source"] == 0
+    rows = []
+    for node in range(1, n):
+        at = from_source & (c["node"] == node)
+        ok = at & (c["kind"] == Kind.DELIVERED)
+        delay_ms, hops = c["delay_s"][ok] * 1e3, c["hops"][ok]
+        got = int(ok.sum())
+        rows.append({
+            "distance_m": node * spacing_m, "sent": messages, "delivered": got, "pdr": got / messages,
+            "hops_min": int(hops.min()) if got else "", "hops_max": int(hops.max()) if got else "",
+            "delay_mean_ms": float(delay_ms.mean()) if got else "",
+            "delay_p95_ms": float(np.percentile(delay_ms, 95)) if got else "",
+            "delay_max_ms": float(delay_ms.max()) if got else "",
+            "duplicates_suppressed": int((at & (c["kind"] == Kind.DUPLICATE_DROPPED)).sum()),
+            "budget_drops": int((at & (c["kind"] == Kind.BUDGET_DROPPED)).sum()),
+        })
+    return rows, net.trace

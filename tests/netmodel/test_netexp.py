@@ -62,3 +62,26 @@ def test_bad_config_is_a_clear_error(tmp_path):
         run(["netexp", "pdr", "--config", str(tmp_path / "missing.toml")])
     with pytest.raises(SystemExit):
         run(["netexp", "pdr", "--config", str(bad), "--distances", "100:50:10"])
+
+
+def test_relay_command_reproduces_the_papers_worst_case(tmp_path):
+    cfg = tmp_path / "net.toml"
+    cfg.write_text('[network.propagation]\nmodel = "disk"\nrange_m = 750.0\n'
+                   '[network.relay]\npolicy = "flooding"\n')
+    out = tmp_path / "relay"
+    assert run(["netexp", "relay", "--config", str(cfg), "--n", "5", "--spacing", "500",
+                "--messages", "100", "--out", str(out)]) == 0
+    rows = read(out / "relay.csv")
+    assert list(rows[0]) == ["distance_m", "sent", "delivered", "pdr", "hops_min", "hops_max",
+                             "delay_mean_ms", "delay_p95_ms", "delay_max_ms", "duplicates_suppressed",
+                             "budget_drops"]
+    assert [float(r["distance_m"]) for r in rows] == [500.0, 1000.0, 1500.0, 2000.0]
+    last = rows[-1]
+    # 5 vehicles 500 m apart, 750 m range: 4 hops to the last, below 80 ms, nothing lost
+    assert (last["hops_min"], last["hops_max"], last["pdr"]) == ("4", "4", "1.0")
+    assert float(last["delay_max_ms"]) < 80.0 and last["budget_drops"] == "0"
+    assert int(rows[0]["duplicates_suppressed"]) == 100  # node 1 hears node 2 forward each one
+    assert (out / "messages.parquet").exists()
+    cfg.write_text('[network.propagation]\nmodel = "disk"\nrange_m = 750.0\n')
+    assert run(["netexp", "relay", "--config", str(cfg), "--out", str(out), "--messages", "10"]) == 0
+    assert [r["delivered"] for r in read(out / "relay.csv")] == ["10", "0", "0", "0"]
