@@ -2,6 +2,7 @@
 
     python bench/ns3_agreement.py            # A: max |dPDR| per configuration; B: 10 runs per configuration
     python bench/ns3_agreement.py --runs 5 --skip-a
+    python bench/ns3_agreement.py --skip-b --svg plots/   # also one SVG per A curve: ours over ns-3's
 
 Same comparisons as tests/netmodel/test_ns3_pdr_distance.py and test_ns3_load.py, printed.
 """
@@ -31,7 +32,35 @@ def read(name):
         return list(csv.DictReader(f))
 
 
-def table_a():
+def svg_plot(path: Path, title: str, curves: list[tuple[str, str, np.ndarray, np.ndarray, bool]]) -> None:
+    """A minimal SVG line chart of PDR against distance; curves = (label, colour, x_m, pdr, as_points)."""
+    w, h, m = 640, 400, 50
+    x_min = min(float(c[2].min()) for c in curves)
+    x_max = max(float(c[2].max()) for c in curves)
+    sx = lambda x: m + (w - 2 * m) * (x - x_min) / (x_max - x_min)  # noqa: E731
+    sy = lambda y: h - m - (h - 2 * m) * y  # noqa: E731
+    out = [f'<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12">',
+           f'<rect width="{w}" height="{h}" fill="white"/>',
+           f'<text x="{w / 2}" y="20" text-anchor="middle">{title}</text>',
+           f'<line x1="{m}" y1="{h - m}" x2="{w - m}" y2="{h - m}" stroke="black"/>',
+           f'<line x1="{m}" y1="{m}" x2="{m}" y2="{h - m}" stroke="black"/>',
+           f'<text x="{w / 2}" y="{h - 12}" text-anchor="middle">distance [m]</text>',
+           f'<text x="14" y="{h / 2}" transform="rotate(-90 14 {h / 2})" text-anchor="middle">PDR</text>']
+    for y in (0, 0.5, 1):
+        out.append(f'<text x="{m - 6}" y="{sy(y) + 4}" text-anchor="end">{y:g}</text>')
+    for x in np.linspace(x_min, x_max, 6):
+        out.append(f'<text x="{sx(x)}" y="{h - m + 16}" text-anchor="middle">{x:.0f}</text>')
+    for k, (label, colour, xs, ys, points) in enumerate(curves):
+        if points:
+            out += [f'<circle cx="{sx(x):.1f}" cy="{sy(y):.1f}" r="3" fill="{colour}"/>' for x, y in zip(xs, ys)]
+        else:
+            pts = " ".join(f"{sx(x):.1f},{sy(y):.1f}" for x, y in zip(xs, ys))
+            out.append(f'<polyline points="{pts}" fill="none" stroke="{colour}" stroke-width="2"/>')
+        out.append(f'<text x="{w - m - 150}" y="{m + 16 * k}" fill="{colour}">{label}</text>')
+    path.write_text("\n".join(out + ["</svg>"]) + "\n")
+
+
+def table_a(svg_dir: Path | None = None):
     curves = defaultdict(list)
     for name in ("A/pdr_vs_distance.csv", "A/pdr_vs_distance_fine.csv"):
         for r in read(name):
@@ -41,8 +70,16 @@ def table_a():
     print("| model | phy | tx dBm | grid | max abs dPDR | at m |\n|---|---|---|---|---|---|")
     for (loss, phy, tx, grid), pts in sorted(curves.items()):
         d, ref = np.array(sorted(pts)).T
-        err = np.abs(expected_pdr(config(loss, phy, tx), d, 300, rng=np.random.default_rng(3)) - ref)
+        ours = expected_pdr(config(loss, phy, tx), d, 300, rng=np.random.default_rng(3))
+        err = np.abs(ours - ref)
         print(f"| {loss} | {phy} | {tx:g} | {grid} | {err.max():.3f} | {d[err.argmax()]:g} |")
+        if svg_dir is not None:
+            svg_dir.mkdir(parents=True, exist_ok=True)
+            fine = np.linspace(d.min(), d.max(), 400)
+            curve = expected_pdr(config(loss, phy, tx), fine, 300, rng=np.random.default_rng(3))
+            svg_plot(svg_dir / f"pdr_{loss}_{phy}_{tx:g}dBm_{grid[:-4]}.svg",
+                     f"{loss}, {phy}, {tx:g} dBm, NIST: model (line) over ns-3 3.44 (dots)",
+                     [("netmodel", "#1f77b4", fine, curve, False), ("ns-3 3.44", "#d62728", d, ref, True)])
 
 
 def table_b(runs):
@@ -77,9 +114,10 @@ def main(argv=None):
     ap.add_argument("--runs", type=int, default=10, help="model runs pooled per B configuration")
     ap.add_argument("--skip-a", action="store_true")
     ap.add_argument("--skip-b", action="store_true")
+    ap.add_argument("--svg", type=Path, help="folder for one comparison plot per A curve")
     args = ap.parse_args(argv)
     if not args.skip_a:
-        table_a()
+        table_a(args.svg)
     if not args.skip_b:
         table_b(args.runs)
 
