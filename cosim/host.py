@@ -34,6 +34,15 @@ class BeaconConfig:
     size_bytes: int = 300
     jitter_s: float = 0.0
 
+    def __post_init__(self):
+        checks = (("rate_hz", 0 <= self.rate_hz <= 1000, "must be in [0, 1000] Hz"),
+                  ("size_bytes", 0 <= self.size_bytes <= 1300, "must be in [0, 1300] octets"),
+                  ("jitter_s", 0 <= self.jitter_s and (self.rate_hz == 0 or self.jitter_s < 0.5 / self.rate_hz),
+                   "must be >= 0 and below half the beacon period"))
+        for name, ok, allowed in checks:
+            if not ok:
+                raise ValueError(f"{name} = {getattr(self, name)!r} violates {allowed}")
+
 
 @dataclass(frozen=True)
 class HostConfig:
