@@ -62,14 +62,16 @@ class Network:
 
     def send(self, node: int, payload_bytes: int, psid: int = PSID_BSM, hop_count: int = 0,
              generated_s: float | None = None, access_category: str | None = None,
-             message_class: str = "road_safety") -> Wsm:
-        """Generate a WSM at ``node`` now and queue it for broadcast; returns the WSM."""
+             message_class: str = "road_safety", content=None) -> Wsm:
+        """Generate a WSM at ``node`` now and queue it for broadcast; returns the WSM.
+
+        ``content`` is opaque application data handed to the receivers with the WSM."""
         radio = self.config.radio
         wsm = Wsm(source=node, serial=self.serials.next(node),
                   generated_s=self.env.now if generated_s is None else generated_s,
                   payload_bytes=payload_bytes, psid=psid, channel=radio.channel,
                   data_rate_mbps=radio.data_rate_mbps, tx_power_dbm=radio.tx_power_dbm, hop_count=hop_count,
-                  message_class=message_class)
+                  message_class=message_class, content=content)
         self.trace.event(Kind.GENERATED, self.env.now, node, node, wsm.serial)
         self.messaging.originated(node, wsm)
         self.enqueue(node, wsm, access_category)

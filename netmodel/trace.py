@@ -104,11 +104,18 @@ class Trace:
         order = np.argsort(out["time_s"], kind="stable")
         return {c: v[order] for c, v in out.items()}
 
-    def to_arrow(self):
-        """The trace as a ``pyarrow.Table``; kind and reason as their lower-case names."""
+    def drain(self) -> dict[str, np.ndarray]:
+        """The events recorded since the last drain, as :meth:`columns`; they are forgotten here
+        (for writing a long run's trace incrementally)."""
+        cols = self.columns()
+        self._batches = []
+        return cols
+
+    def to_arrow(self, cols: dict[str, np.ndarray] | None = None):
+        """The trace (or ``cols``) as a ``pyarrow.Table``; kind and reason as lower-case names."""
         import pyarrow as pa
 
-        cols = self.columns()
+        cols = self.columns() if cols is None else cols
         kinds = np.array([k.name.lower() for k in Kind])
         reasons = np.array([r.name.lower() if r else "" for r in Reason])
         data = {c: cols[c] for c in COLUMNS}

@@ -68,6 +68,8 @@ class Wsm:
     extensions: bool = False
     max_length_bytes: int = WSM_MAX_LENGTH_BYTES
     message_class: str = "road_safety"
+    content: object = field(default=None, compare=False)
+    """Opaque application data carried along (not part of the size on the air)."""
 
     def __post_init__(self):
         if self.message_class not in MESSAGE_CLASSES:
