@@ -1,41 +1,98 @@
-"""The ``cosim`` command line."""
+"""The ``cosim`` command line: run a scenario, list the built-in ones, draw figures, network
+experiments. Bad input is a one-line error naming the key and exit status 2."""
 from __future__ import annotations
 
 import argparse
 import sys
+import time
 from dataclasses import replace
 from pathlib import Path
 
 from cosim import netexp
 from vehicles import AutomatonParams
 
+EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 2, 1, 130
 
-def _plot_domains(args: argparse.Namespace) -> int:
-    from cosim.plots.domains import plot_domains
 
-    params = replace(AutomatonParams(), emergency=args.emergency)
-    out = plot_domains(args.out, params, args.v_lead, args.alpha_t, args.x1_max)
-    print(f"wrote {out}")
+def _run(args: argparse.Namespace) -> int:
+    from cosim import scenario as sc
+
+    overrides = list(args.set or [])
+    if args.transport:
+        overrides.append(f"transport.kind={args.transport}")
+    scenario = sc.load(args.scenario, overrides, seed=args.seed)
+    from cosim.orchestrator import run
+
+    out = args.out or Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    summary = run(scenario, out, gui=args.gui, quiet=args.quiet)
+    if summary["status"] == "ok":
+        from cosim.plots.run import plot_run
+
+        plot_run(out)
+    if not args.quiet or summary["status"] != "ok":
+        v = summary.get("vehicles", {})
+        brakes = ", ".join(f"{k} {x['first_brake_s']}" for k, x in v.items())
+        print(f"{summary['status']}: {out}  ({summary['simulated_s']:.1f} s simulated in "
+              f"{summary['wall_time_s']:.1f} s, collisions {summary['collisions']}, "
+              f"min gap {summary['min_gap_m']} m; first brake: {brakes})")
+    if summary["status"] == "failed":
+        print(f"cosim: run failed: {summary['error']}", file=sys.stderr)
+        return EXIT_FAILED
+    return EXIT_INTERRUPTED if summary["status"] == "interrupted" else 0
+
+
+def _scenarios(args: argparse.Namespace) -> int:
+    from cosim import scenario as sc
+
+    for name in sc.builtin_names():
+        s = sc.load(name)
+        print(f"{name:<12} {len(s.vehicles):>4} vehicles, {s.run.duration_s:g} s, road {s.road.kind} "
+              f"{s.road.length_m:g} m, transport {s.transport.kind}")
     return 0
 
 
-def _add_plot(sub: argparse._SubParsersAction) -> None:
-    plot = sub.add_parser("plot", help="draw figures")
-    figures = plot.add_subparsers(dest="figure", required=True)
-    dom = figures.add_parser("domains", help="the paper's Figure 2: domains q1..q6 in (x2, x1)")
-    dom.add_argument("--out", type=Path, default=Path("domains.png"), help="PNG file to write")
-    dom.add_argument("--v-lead", type=float, default=18.0, help="leader speed x3, m/s")
-    dom.add_argument("--alpha-t", type=float, default=1.0, help="time-headway factor alpha_T")
-    dom.add_argument("--x1-max", type=float, default=320.0, help="top of the x1 axis, m")
-    dom.add_argument("--emergency", choices=["paper", "stopping"], default="paper",
-                     help="Delta E as printed, or the corrected stopping-distance variant")
-    dom.set_defaults(func=_plot_domains)
+def _plot(args: argparse.Namespace) -> int:
+    if args.target == "domains":
+        from cosim.plots.domains import plot_domains
+
+        params = replace(AutomatonParams(), emergency=args.emergency)
+        print(f"wrote {plot_domains(args.out or Path('domains.png'), params, args.v_lead, args.alpha_t, args.x1_max)}")
+        return 0
+    from cosim.plots.run import plot_run
+
+    for path in plot_run(Path(args.target)):
+        print(f"wrote {path}")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="cosim", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
-    _add_plot(sub)
+
+    run = sub.add_parser("run", help="run a scenario (default: the paper's)")
+    run.add_argument("scenario", nargs="?", default="paper", help="a TOML file or a built-in name")
+    run.add_argument("--out", type=Path, help="results folder (default runs/<name>-<time>)")
+    run.add_argument("--seed", type=int, help="overrides run.seed")
+    run.add_argument("--transport", choices=["zenoh", "inproc"], help="overrides transport.kind")
+    run.add_argument("--set", action="append", metavar="TABLE.KEY=VALUE",
+                     help="override a scenario value (repeatable), e.g. --set vdt.enabled=false")
+    run.add_argument("--quiet", action="store_true", help="no progress bar or summary line")
+    run.add_argument("--gui", action="store_true", help="run in sumo-gui (needs a display)")
+    run.set_defaults(func=_run)
+
+    scen = sub.add_parser("scenarios", help="list the built-in scenarios")
+    scen.set_defaults(func=_scenarios)
+
+    plot = sub.add_parser("plot", help="draw figures: 'domains' (the paper's Figure 2) or a results folder")
+    plot.add_argument("target", help="'domains', or a results folder to re-draw its plots/")
+    plot.add_argument("--out", type=Path, help="PNG file for 'domains' (default domains.png)")
+    plot.add_argument("--v-lead", type=float, default=18.0, help="domains: leader speed x3, m/s")
+    plot.add_argument("--alpha-t", type=float, default=1.0, help="domains: time-headway factor alpha_T")
+    plot.add_argument("--x1-max", type=float, default=320.0, help="domains: top of the x1 axis, m")
+    plot.add_argument("--emergency", choices=["paper", "stopping"], default="paper",
+                      help="domains: Delta E as printed, or the corrected stopping-distance variant")
+    plot.set_defaults(func=_plot)
+
     netexp.register(sub)
     return parser
 
@@ -44,9 +101,11 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except ValueError as err:  # invalid parameters: a clear message, no traceback
+    except ValueError as err:  # invalid scenario or parameters: a clear message, no traceback
         print(f"cosim: error: {err}", file=sys.stderr)
-        return 2
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -1,0 +1,69 @@
+"""summary.json of a run: safety, comfort, alpha_T against its oracle, network figures."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+
+BRAKE_MPS2 = -0.01
+"""A command below this is braking (first_brake_s)."""
+
+
+def _vehicle(rows: dict, step_s: float) -> dict:
+    t, u, a = rows["t_s"], rows["u_mps2"], rows["a_mps2"]
+    braking = np.flatnonzero(u < BRAKE_MPS2)
+    gap = rows["gap_m"][np.isfinite(rows["gap_m"])]
+    err = rows["alpha_t"] - rows["alpha_t_oracle"]
+    modes = np.bincount(rows["mode"].astype(int), minlength=7)[1:] * step_s
+    return {
+        "first_brake_s": float(t[braking[0]]) if braking.size else None,
+        "min_gap_m": float(gap.min()) if gap.size else None,
+        "max_decel_mps2": float(max(0.0, -a.min())) if a.size else 0.0,
+        "time_in_mode_s": {f"q{i + 1}": float(m) for i, m in enumerate(modes)},
+        "alpha_t_rmse_vs_oracle": float(np.sqrt(np.mean(err**2))) if err.size else None,
+    }
+
+
+def _network(path: Path, n_vehicles: int) -> dict:
+    m = pq.read_table(path, columns=["kind", "delay_s"]).to_pydict() if path.exists() else {"kind": [], "delay_s": []}
+    kind = np.array(m["kind"], dtype=object)
+    delay = np.array(m["delay_s"], dtype=float)
+    count = lambda k: int((kind == k).sum())  # noqa: E731
+    generated, delivered = count("generated"), count("delivered")
+    d_ms = delay[kind == "delivered"] * 1e3
+    pct = (lambda q: float(np.percentile(d_ms, q)) if d_ms.size else None)
+    return {
+        "generated": generated, "delivered": delivered,
+        "pdr": delivered / (generated * (n_vehicles - 1)) if generated and n_vehicles > 1 else None,
+        "delay_ms": {"p50": pct(50), "p95": pct(95), "p99": pct(99),
+                     "max": float(d_ms.max()) if d_ms.size else None},
+        "budget_violations": count("budget_dropped"), "duplicates_suppressed": count("duplicate_dropped"),
+        "stale_dropped": count("stale_dropped"), "lost_impairment": count("lost"),
+        "forwarded": count("forwarded"), "transmissions": count("tx_start"),
+    }
+
+
+def summarize(out: Path, scenario, collisions: list, wall_s: float) -> dict:
+    """The metrics of the tables written to ``out`` so far (a failed run summarises its part)."""
+    path = out / "vehicles.parquet"
+    table = pq.read_table(path).to_pydict() if path.exists() else None
+    step = scenario.run.step_s
+    per_vehicle, simulated, min_gap = {}, 0.0, None
+    if table and table["t_s"]:
+        cols = {k: np.asarray(v) for k, v in table.items()}
+        simulated = float(cols["t_s"].max()) + step
+        for vid in [v.id for v in scenario.vehicles]:
+            sel = cols["vehicle"] == vid
+            rows = {k: v[sel] for k, v in cols.items() if k != "vehicle"}
+            per_vehicle[vid] = _vehicle(rows, step)
+        gaps = [v["min_gap_m"] for v in per_vehicle.values() if v["min_gap_m"] is not None]
+        min_gap = min(gaps) if gaps else None
+    return {
+        "collisions": len(collisions),
+        "collision_events": [{"t_s": c.t_s, "collider": c.collider, "victim": c.victim, "kind": c.kind}
+                             for c in collisions],
+        "min_gap_m": min_gap, "simulated_s": simulated,
+        "real_time_factor": simulated / wall_s if wall_s > 0 else None,
+        "vehicles": per_vehicle, "network": _network(out / "messages.parquet", len(scenario.vehicles)),
+    }

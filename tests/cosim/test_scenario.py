@@ -1,0 +1,77 @@
+import subprocess
+import sys
+import tomllib
+
+import pytest
+
+from cosim import scenario as sc
+
+
+def test_builtins_load_and_round_trip_through_config_toml():
+    assert sc.builtin_names() == ["long_road", "paper", "relay_line"]
+    for name in sc.builtin_names():
+        s = sc.load(name)
+        again = sc.from_table(tomllib.loads(sc.to_toml(s.table)), name)
+        assert again.vehicles == s.vehicles and again.automaton == s.automaton
+        assert again.network == s.network and again.run == s.run and again.vdt == s.vdt
+
+
+def test_paper_scenario_positions():
+    s = sc.load("paper")
+    v = s.vehicles
+    assert [x.id for x in v] == ["v1", "v2", "v3", "v4", "v5"]
+    assert v[4].x_m == pytest.approx(v[3].x_m - 500.0)  # 500 m front to front behind vehicle 4
+    assert v[4].v_mps == s.automaton.v_max and v[0].schedule(45.0) == 18.0 and v[0].schedule(95.0) == 33.0
+    # followers start in the middle of their equilibrium band
+    from vehicles import thresholds
+    t = thresholds(0.0, 0.0, 33.0, s.automaton)
+    assert v[0].x_m - v[1].x_m == pytest.approx((t.R + t.S) / 2)
+
+
+def test_overrides_and_seed():
+    s = sc.load("paper", ["vdt.enabled=false", "network.impairment.delay_s=0.2",
+                          "automaton.emergency=stopping", "run.duration_s=10"], seed=7)
+    assert (s.vdt.enabled, s.network.impairment.delay_s, s.automaton.emergency) == (False, 0.2, "stopping")
+    assert (s.run.seed, s.run.duration_s) == (7, 10.0)
+    assert s.table["vdt"]["enabled"] is False  # recorded in the resolved config
+
+
+@pytest.mark.parametrize("override, message", [
+    ("automaton.lam=1.0", "automaton.lam = 1.0 violates lam > 1"),
+    ("automaton.bogus=1", "automaton.bogus: unknown key; allowed: a_max"),
+    ("run.step_s=0", "run.step_s = 0.0: must be in (0, 1] s"),
+    ("run.seed=1.5", "run.seed = 1.5: must be an integer"),
+    ("vdt.enabled=3", "vdt.enabled = 3: must be true or false"),
+    ("road.kind=loop", "road.kind = 'loop': must be 'straight' or 'ring'"),
+    ("road.length_m=100", "road.length_m = 100.0: the vehicles span"),
+    ("network.radio.tx_power_dbm=99", "network.radio.tx_power_dbm = 99"),
+    ("beacon.rate_hz=-1", "beacon.rate_hz = -1.0 violates must be in [0, 1000] Hz"),
+    ("transport.kind=mqtt", "transport.kind = 'mqtt': must be 'zenoh' or 'inproc'"),
+    ("vdt.alpha_t_max=3", "automaton.g = 500.0 violates G > largest gap in Dom(q2)"),
+    ("oops.key=1", "oops: unknown table"),
+])
+def test_bad_input_names_the_key_the_value_and_what_is_allowed(override, message):
+    with pytest.raises(sc.ScenarioError) as err:
+        sc.load("paper", [override])
+    assert message in str(err.value)
+
+
+def test_vehicle_list_errors(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text('[[vehicles]]\nid = "a"\nx_m = 100.0\nv_mps = 10.0\n'
+                    '[[vehicles]]\nid = "a"\ngap_m = 20.0\nv_mps = 10.0\n')
+    with pytest.raises(sc.ScenarioError, match=r"vehicles\[1\]\.id = 'a': must be unique"):
+        sc.load(path)
+    path.write_text('[[vehicles]]\nid = "a"\nx_m = 100.0\nv_mps = 50.0\n')
+    with pytest.raises(sc.ScenarioError, match=r"vehicles\[0\]\.v_mps = 50\.0: must be in \[0, v_max = 36\]"):
+        sc.load(path)
+    with pytest.raises(sc.ScenarioError, match="no such file or built-in scenario"):
+        sc.load("nonexistent")
+
+
+def test_cli_bad_input_exits_2_with_one_line_and_no_traceback():
+    proc = subprocess.run([sys.executable, "-m", "cosim.cli", "run", "paper", "--set", "automaton.c_s=0.01"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == "cosim: error: automaton.c_s = 0.01 violates c_s >= c_r = 0.25"
+    assert "Traceback" not in proc.stderr
