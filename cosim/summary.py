@@ -7,7 +7,21 @@ import numpy as np
 import pyarrow.parquet as pq
 
 BRAKE_MPS2 = -0.01
-"""A command below this is braking (first_brake_s)."""
+"""A command below this is braking (first_brake_s); above -BRAKE_MPS2 it accelerates."""
+REACCEL_GAIN_MPS = 1.0
+"""A re-acceleration must gain this much speed before the next braking command, m/s."""
+
+
+def reacceleration_s(t, u, v, after_s: float) -> float:
+    """First sample t > after_s with u > 0.01 m/s^2 from which the speed gains REACCEL_GAIN_MPS
+    before the next braking command (u < -0.01); NaN if there is none. Command chatter along a
+    threshold, which gains a few tenths of m/s and brakes again, does not count."""
+    braking = np.flatnonzero(u < BRAKE_MPS2)
+    for k in np.flatnonzero((t > after_s) & (u > -BRAKE_MPS2)):
+        nxt = braking[np.searchsorted(braking, k)] if braking.size and braking[-1] > k else len(t)
+        if v[k:nxt].max() - v[k] >= REACCEL_GAIN_MPS:
+            return float(t[k])
+    return float("nan")
 
 
 def _vehicle(rows: dict, step_s: float) -> dict:
@@ -16,8 +30,11 @@ def _vehicle(rows: dict, step_s: float) -> dict:
     gap = rows["gap_m"][np.isfinite(rows["gap_m"])]
     err = rows["alpha_t"] - rows["alpha_t_oracle"]
     modes = np.bincount(rows["mode"].astype(int), minlength=7)[1:] * step_s
+    first = float(t[braking[0]]) if braking.size else None
+    reaccel = reacceleration_s(t, u, rows["v_mps"], first) if first is not None else float("nan")
     return {
-        "first_brake_s": float(t[braking[0]]) if braking.size else None,
+        "first_brake_s": first,
+        "reaccel_s": reaccel if np.isfinite(reaccel) else None,
         "min_gap_m": float(gap.min()) if gap.size else None,
         "max_decel_mps2": float(max(0.0, -a.min())) if a.size else 0.0,
         "time_in_mode_s": {f"q{i + 1}": float(m) for i, m in enumerate(modes)},

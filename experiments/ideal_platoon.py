@@ -26,6 +26,7 @@ from dataclasses import fields, replace
 
 import numpy as np
 
+from cosim.summary import reacceleration_s
 from vehicles import (DELTA_MAX_M, AutomatonParams, Controller, Sensing, StateReport, VdtParams,
                       advance, thresholds)
 
@@ -35,7 +36,6 @@ SLOW_SPEED = 18.0
 T_SLOW = 30.0
 T_FAST = 90.0
 BRAKE_THRESHOLD = 0.01  # m/s^2: |u| above this counts as braking / accelerating
-REACCEL_DV = 1.0  # m/s: a re-acceleration must gain this much speed before the next braking
 OSC_DV = 0.1  # m/s: hysteresis of the speed-reversal count (smaller swings are ignored)
 OSC_SMOOTH_S = 1.0  # s: speeds are averaged over this window first, so that command chatter
 # (a sliding motion along a threshold, reported apart as ``chatter``) does not count as swings
@@ -141,17 +141,6 @@ def speed_swings(v: np.ndarray, dv: float = OSC_DV) -> np.ndarray:
     return np.asarray(swings)
 
 
-def _reaccel(t, u, v, after_s: float) -> float:
-    """First sample t > after_s with u > +0.01 from which the speed gains REACCEL_DV m/s before
-    the next braking command (u < -0.01); NaN if there is none."""
-    braking = np.flatnonzero(u < -BRAKE_THRESHOLD)
-    for k in np.flatnonzero((t > after_s) & (u > BRAKE_THRESHOLD)):
-        nxt = braking[np.searchsorted(braking, k)] if braking.size and braking[-1] > k else len(t)
-        if v[k:nxt].max() - v[k] >= REACCEL_DV:
-            return float(t[k])
-    return math.nan
-
-
 def _sign_changes(u: np.ndarray) -> int:
     sig = np.sign(u[np.abs(u) > BRAKE_THRESHOLD])
     return int(np.count_nonzero(sig[1:] != sig[:-1]))
@@ -187,7 +176,7 @@ def metrics(result: dict[str, np.ndarray]) -> dict[str, float]:
     u5, v5 = u[:, 4], v[:, 4]
     brake = np.flatnonzero(u5 < -BRAKE_THRESHOLD)
     first_brake = float(t[brake[0]]) if brake.size else math.nan
-    reaccel = _reaccel(t, u5, v5, max(T_SLOW, first_brake)) if brake.size else math.nan
+    reaccel = reacceleration_s(t, u5, v5, max(T_SLOW, first_brake)) if brake.size else math.nan
     after = (t > (t[brake[-1]] if brake.size else -1.0)) & (t > max(T_SLOW, first_brake))
     climb = np.flatnonzero(after & (u5 > BRAKE_THRESHOLD))
     out = {"first_brake_s": first_brake, "reaccel_s": reaccel,
