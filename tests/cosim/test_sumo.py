@@ -1,0 +1,153 @@
+"""SUMO adapter against real libsumo (one simulation at a time; libsumo restarts in one process)."""
+
+import libsumo
+import numpy as np
+import pytest
+
+from cosim.sumo import SumoSim, VehicleStart, VehicleType
+
+VT = VehicleType(length_m=4.5, min_gap_m=2.0, a_max_mps2=5.0, v_max_mps=36.0)
+
+
+@pytest.fixture
+def sim(tmp_path):
+    """sim(road, length_m, [(id, x_m, v_mps), ...], step_s=0.1, **kw): an open SumoSim, closed after."""
+    opened = []
+
+    def make(road, length_m, starts, step_s=0.1, **kw):
+        opened.append(SumoSim(tmp_path / "run", road, length_m, VT,
+                              [VehicleStart(*s) for s in starts], step_s, **kw))
+        return opened[-1]
+
+    yield make
+    for s in opened:
+        s.close()
+
+
+def _step(s, u):
+    """One step with commands u; the truth before and after and the collisions."""
+    before = s.truth()
+    collisions = s.step(np.asarray(u, dtype=float))
+    return before, s.truth(), collisions
+
+
+def test_vehicles_start_exactly_where_and_as_fast_as_given(sim, tmp_path, capfd):
+    starts = [(f"v{i + 1}", 800.0 - 7.25 * i, 10.0 + 0.37 * i) for i in range(60)]  # 430 m long
+    s = sim("straight", 1000.0, starts)
+    t = s.truth()
+    assert s.ids == [i for i, _, _ in starts]
+    assert t.t_s == 0.0
+    assert t.x_m.tolist() == [x for _, x, _ in starts]
+    assert t.v_mps.tolist() == [v for _, _, v in starts]
+    assert t.a_mps2.tolist() == [0.0] * 60
+    assert libsumo.lane.getLength("e0_0") == 1000.0
+    assert (tmp_path / "run" / "road.net.xml").is_file()
+    s.step(np.zeros(60))
+    assert capfd.readouterr() == ("", "")  # no SUMO console output
+
+
+@pytest.mark.parametrize("v0, u, v_expected", [
+    (20.0, [1.3, 0.77, 5.0], None),          # accelerating
+    (20.0, [-2.7, -5.0, -0.1], None),        # braking
+    (1.2, [-5.0] * 5, [0.7, 0.2, 0.0, 0.0, 0.0]),      # to standstill, no reversing
+    (35.8, [5.0] * 3, [36.0, 36.0, 36.0]),             # clipped at v_max
+])
+def test_sumo_applies_the_commanded_acceleration_ballistically(sim, v0, u, v_expected):
+    s = sim("straight", 1000.0, [("v1", 100.0, v0)])
+    for k, uk in enumerate(u):
+        before, after, _ = _step(s, [uk])
+        v, x = before.v_mps[0], before.x_m[0]
+        v_new = min(max(v + uk * 0.1, 0.0), 36.0)
+        assert after.v_mps[0] == v_new
+        if v_expected:
+            assert v_new == pytest.approx(v_expected[k], abs=1e-12)
+        assert after.a_mps2[0] == pytest.approx((v_new - v) / 0.1, abs=1e-9)
+        assert after.x_m[0] == pytest.approx(x + (v + v_new) / 2 * 0.1, abs=1e-9)
+        assert after.t_s == pytest.approx((k + 1) * 0.1, abs=1e-12)
+    if v_expected is None:  # unclipped: a is exactly the command
+        assert after.a_mps2[0] == pytest.approx(u[-1], abs=1e-9)
+
+
+def test_gap_and_relative_speed_are_bumper_to_bumper_to_the_vehicle_ahead(sim):
+    # given out of road order on purpose: the vehicle ahead is found by position
+    s = sim("straight", 500.0, [("v3", 150.0, 25.0), ("v1", 200.0, 20.0), ("v2", 190.0, 18.0)])
+    t = s.truth()
+    assert t.ahead == ["v2", None, "v1"]
+    np.testing.assert_allclose(t.gap_m, [190 - 4.5 - 150, np.nan, 200 - 4.5 - 190])
+    np.testing.assert_allclose(t.rel_speed_mps, [18 - 25, np.nan, 20 - 18])
+    # libsumo's getLeader distance is the same gap minus minGap
+    leader, dist = libsumo.vehicle.getLeader("v2", 100.0)
+    assert leader == "v1" and dist + VT.min_gap_m == pytest.approx(t.gap_m[2])
+
+
+def test_ring_positions_unwrap_over_laps(sim):
+    s = sim("ring", 200.0, [("v1", 190.0, 20.0), ("v2", 120.0, 20.0), ("v3", 3.0, 20.0)])
+    for _ in range(250):  # 25 s at 20 m/s: 500 m, two and a half laps
+        _step(s, [0.0, 0.0, 0.0])
+    t = s.truth()
+    np.testing.assert_allclose(t.x_m, [690.0, 620.0, 503.0], atol=1e-6)
+    assert t.ahead == ["v3", "v1", "v2"]
+    np.testing.assert_allclose(t.gap_m, [200 - 187 - 4.5, 70 - 4.5, 117 - 4.5], atol=1e-6)
+
+
+def test_a_collision_is_detected_and_the_run_goes_on(sim, capfd):
+    s = sim("straight", 500.0, [("v1", 100.0, 20.0), ("v2", 93.0, 20.0)])
+    for _ in range(20):
+        before, after, collisions = _step(s, [-5.0, 3.0])
+        if collisions:
+            break
+    assert [(c.collider, c.victim, c.kind) for c in collisions] == [("v2", "v1", "collision")]
+    assert collisions[0].t_s == after.t_s and after.gap_m[1] < 0 <= before.gap_m[1]
+    _, later, _ = _step(s, [0.0, 0.0])  # "warn": both stay on the road
+    assert not np.isnan(later.x_m).any()
+    assert capfd.readouterr() == ("", "")  # SUMO's collision warning is silenced
+
+
+def test_removed_or_arrived_vehicles_read_as_nan(sim):
+    s = sim("straight", 120.0, [("v1", 118.0, 30.0), ("v2", 60.0, 10.0), ("v3", 54.0, 30.0)],
+            collision_action="remove")
+    collided = [c for _ in range(3) for c in _step(s, [0.0, 0.0, 0.0])[2]]
+    t = s.truth()
+    assert [(c.collider, c.victim) for c in collided] == [("v3", "v2")]
+    assert np.isnan(t.x_m).all() and t.ahead == [None, None, None]  # v1 drove off the end
+    s.step(np.zeros(3))  # commands for absent vehicles are ignored
+
+
+def test_step_of_10_ms(sim):
+    s = sim("straight", 500.0, [("v1", 100.0, 10.0)], step_s=0.01)
+    for _ in range(100):
+        _step(s, [2.0])
+    t = s.truth()
+    assert t.t_s == 1.0
+    assert t.v_mps[0] == pytest.approx(12.0, abs=1e-9)
+    assert t.x_m[0] == pytest.approx(100.0 + 10.0 + 0.5 * 2.0, abs=1e-9)  # ballistic: exact
+
+
+def test_one_simulation_per_process(sim):
+    sim("straight", 500.0, [("v1", 100.0, 10.0)])
+    with pytest.raises(RuntimeError, match="one at a time"):
+        sim("straight", 500.0, [("v1", 100.0, 10.0)])
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"road": "loop"}, "road: 'loop' is not one of straight, ring"),
+    ({"length_m": 0.0}, "length_m: 0.0 is not allowed"),
+    ({"step_s": 0.0}, "step_s: 0.0 is not allowed"),
+    ({"step_s": 0.0005}, "step_s: 0.0005 is not allowed; it must be a positive multiple of 0.001 s"),
+    ({"collision_action": "stop"}, "collision_action: 'stop' is not one of warn, teleport, remove"),
+    ({"vehicles": [("v1", 100.0, 5.0), ("v1", 50.0, 5.0)]}, "id 'v1' is empty or duplicate"),
+    ({"vehicles": [("v1", 100.0, 5.0), ("v2", 96.0, 5.0)]}, "'v2' (x_m=96.0) overlaps 'v1' (x_m=100.0)"),
+    ({"vehicles": [("v1", 600.0, 5.0)]}, "'v1' x_m=600.0 is outside the road; allowed 4.5 <= x_m < 500"),
+    ({"vehicles": [("v1", 2.0, 5.0)]}, "'v1' x_m=2.0 is outside the road"),
+    ({"vehicles": [("v1", 100.0, 40.0)]}, "'v1' v_mps=40.0 is not allowed; 0 <= v_mps <= v_max_mps=36"),
+    ({"road": "ring", "vehicles": [("v1", 2.0, 5.0), ("v2", 498.0, 5.0)]}, "'v2' (x_m=498.0) overlaps 'v1'"),
+    ({"gui": True}, "DISPLAY is not set"),
+])
+def test_bad_input_is_a_clear_error(tmp_path, monkeypatch, kw, message):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    args = {"road": "straight", "length_m": 500.0, "step_s": 0.1,
+            "vehicles": [("v1", 100.0, 5.0)], **kw}
+    args["vehicles"] = [VehicleStart(*v) for v in args["vehicles"]]
+    with pytest.raises(ValueError) as err:
+        SumoSim(tmp_path, vtype=VT, **args)
+    assert message in str(err.value)
