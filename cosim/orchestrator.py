@@ -90,7 +90,7 @@ def run(scenario: Scenario, out: Path, gui: bool = False, quiet: bool = False) -
         transport = _transport(scenario, out)
         transport.start()
         progress = Progress(n_steps, not quiet)
-        deliveries = [[] for _ in ids]
+        deliveries, colliding = [[] for _ in ids], set()
         truth = sim.truth()
         for k in range(n_steps):
             t = k * run_cfg.step_s
@@ -105,11 +105,13 @@ def run(scenario: Scenario, out: Path, gui: bool = False, quiet: bool = False) -
             step_collisions = sim.step(u)
             after = sim.truth()
             recorder.step(_rows(truth, after, replies, ticks), _handed(link, deliveries, t))
-            collisions += step_collisions
+            pairs = {(c.collider, c.victim) for c in step_collisions}
+            collisions += [c for c in step_collisions if (c.collider, c.victim) not in colliding]
+            colliding = pairs  # SUMO repeats a collision every step while the vehicles overlap
             deliveries, truth = next_deliveries, after
             progress.update(k + 1)
-            if step_collisions and run_cfg.stop_on_collision:
-                status, error = "failed", f"collision at t = {step_collisions[0].t_s:g} s"
+            if collisions and run_cfg.stop_on_collision:
+                status, error = "failed", f"collision at t = {collisions[0].t_s:g} s"
                 break
     except AgentLost as err:
         status, error = "failed", str(err)

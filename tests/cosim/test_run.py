@@ -1,0 +1,141 @@
+"""End-to-end runs: real libsumo, real zenoh agent processes, real Parquet files."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from cosim import scenario as sc
+from cosim.orchestrator import run
+
+VEHICLE_COLUMNS = {"t_s", "vehicle", "x_m", "v_mps", "a_mps2", "u_mps2", "gap_m", "mode", "alpha_t",
+                   "alpha_t_oracle", "v_n", "knowledge_age_s"}
+SUMMARY_KEYS = {"status", "collisions", "min_gap_m", "wall_time_s", "real_time_factor", "vehicles", "network"}
+
+
+def sorted_table(path):
+    t = pq.read_table(path)
+    keys = [c for c in ("t_s", "time_s", "vehicle", "kind", "node", "source", "serial", "sender") if c in t.column_names]
+    return t.sort_by([(k, "ascending") for k in keys])
+
+
+def same_table(a, b) -> bool:
+    """Equal column by column, NaN equal to NaN."""
+    if a.column_names != b.column_names or a.num_rows != b.num_rows:
+        return False
+    for name in a.column_names:
+        x, y = a.column(name).to_numpy(zero_copy_only=False), b.column(name).to_numpy(zero_copy_only=False)
+        if x.dtype.kind == "f":
+            if not np.array_equal(x, y, equal_nan=True):
+                return False
+        elif not (x == y).all():
+            return False
+    return True
+
+
+def test_results_folder_of_a_short_inproc_run(tmp_path):
+    s = sc.load("paper", ["run.duration_s=5", "transport.kind=inproc"])
+    summary = run(s, tmp_path, quiet=True)
+    assert summary["status"] == "ok" and SUMMARY_KEYS <= set(summary)
+    assert set(summary["vehicles"]) == {"v1", "v2", "v3", "v4", "v5"}
+    assert {"first_brake_s", "min_gap_m", "max_decel_mps2", "time_in_mode_s",
+            "alpha_t_rmse_vs_oracle"} <= set(summary["vehicles"]["v5"])
+    assert {"generated", "delivered", "pdr", "delay_ms", "budget_violations",
+            "duplicates_suppressed"} <= set(summary["network"])
+    assert json.loads((tmp_path / "summary.json").read_text())["status"] == "ok"
+    vehicles = pq.read_table(tmp_path / "vehicles.parquet")
+    assert VEHICLE_COLUMNS <= set(vehicles.column_names) and vehicles.num_rows == 5 * 50
+    assert not [c for c in vehicles.column_names if "wall" in c]
+    messages = pq.read_table(tmp_path / "messages.parquet")
+    kinds = set(messages.column("kind").to_pylist())
+    assert {"generated", "tx_start", "rx_ok", "delivered", "handed_over"} <= kinds
+    assert sc.load(tmp_path / "config.toml").vehicles == s.vehicles  # the resolved scenario reruns
+
+
+@pytest.mark.parametrize("name, duration", [("paper", 12), ("relay_line", 8)])
+def test_zenoh_and_inproc_give_identical_tables(tmp_path, name, duration):
+    out = {}
+    for kind in ("zenoh", "inproc"):
+        s = sc.load(name, [f"run.duration_s={duration}", f"transport.kind={kind}"])
+        summary = run(s, tmp_path / kind, quiet=True)
+        assert summary["status"] == "ok", summary.get("error")
+        out[kind] = (sorted_table(tmp_path / kind / "vehicles.parquet"),
+                     sorted_table(tmp_path / kind / "messages.parquet"))
+    assert same_table(out["zenoh"][0], out["inproc"][0])
+    assert same_table(out["zenoh"][1], out["inproc"][1])
+    assert out["zenoh"][1].num_rows > 1000
+
+
+def _agents_of(folder):
+    found = subprocess.run(["pgrep", "-f", f"cosim.agent.*{folder}"], capture_output=True, text=True)
+    return [int(p) for p in found.stdout.split()]
+
+
+def test_killing_an_agent_fails_the_run_naming_the_vehicle(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", "paper", "--quiet", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while time.time() < deadline and (len(_agents_of(out)) < 5 or not (out / "sumo").exists()):
+        time.sleep(0.2)
+    time.sleep(1.0)  # let it run a few steps
+    pids = _agents_of(out)
+    assert len(pids) == 5, "agents did not start"
+    victim = subprocess.run(["ps", "-o", "args=", "-p", str(pids[2])], capture_output=True, text=True).stdout
+    killed_at = time.time()
+    os.kill(pids[2], signal.SIGKILL)
+    _, err = proc.communicate(timeout=60)
+    elapsed = time.time() - killed_at
+    assert proc.returncode == 1
+    assert elapsed < 15.0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed" and "lost the controller of vehicle" in summary["error"]
+    agent = victim.split("--agent")[1].split()[0]
+    hosted = [v for v in ("v1", "v2", "v3", "v4", "v5") if v in summary["error"]]
+    assert hosted and "run failed" in err, (agent, summary["error"])
+    assert pq.read_table(out / "vehicles.parquet").num_rows > 0  # what was produced is kept
+    assert not _agents_of(out), "agents left behind"
+
+
+def test_ctrl_c_interrupts_and_says_so(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", "paper", "--quiet", "--transport",
+                             "inproc", "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.time() + 60
+    while time.time() < deadline and not (out / "vehicles.parquet").exists():
+        time.sleep(0.1)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted" and 0 < summary["steps"] < 1500
+    assert pq.read_table(out / "vehicles.parquet").num_rows == 5 * summary["steps"]
+
+
+@pytest.mark.slow
+def test_paper_scenario_reproduces_the_papers_result(tmp_path):
+    """Through SUMO and the 802.11p model: without VDT vehicle 5 brakes later and re-accelerates
+    after 100 s, with VDT before 100 s; no collision in either run."""
+    res = {}
+    for vdt in ("true", "false"):
+        s = sc.load("paper", ["transport.kind=inproc", f"vdt.enabled={vdt}"])
+        summary = run(s, tmp_path / vdt, quiet=True)
+        assert summary["status"] == "ok" and summary["collisions"] == 0
+        assert summary["min_gap_m"] > s.automaton.min_gap
+        res[vdt] = summary["vehicles"]["v5"]
+    assert res["true"]["first_brake_s"] < res["false"]["first_brake_s"] - 5.0
+    assert res["true"]["reaccel_s"] < 100.0 < res["false"]["reaccel_s"]
+    assert res["true"]["alpha_t_rmse_vs_oracle"] < 0.05
+
+
+def test_long_road_with_200_vehicles_runs(tmp_path):
+    s = sc.load("long_road", ["run.duration_s=2"])
+    summary = run(s, tmp_path, quiet=True)
+    assert summary["status"] == "ok" and len(summary["vehicles"]) == 200
+    assert summary["network"]["delivered"] > 0
