@@ -5,6 +5,12 @@ PDR per 50 m bin within 0.05, mean and p95 delivery delay within 10 %, channel b
 (RX + CCA, middle half of the nodes) within 10 %. The reference pools 5 runs; the model pools
 ``RUNS`` runs, so that its own sampling noise (start offsets decide which links collide for the
 whole run) stays well below the tolerances.
+
+With ``nopd`` at 25 m about 7 % of the frames find the medium busy, so the p95 of the delivery
+delay sits on the knee between "sent at once" and "waited for a frame" and a 5-run figure mostly
+tells which start offsets clashed: ns-3's own runs 6-35 give 566-657 us in pools of 5 where its
+runs 1-5 (the reference) give 912 us. That statistic is compared with 30 ns-3 runs
+(tests/data/ns3/B_nist_30runs) and 30 model runs.
 """
 
 import pytest
@@ -19,8 +25,11 @@ RUNS = 10
 CONFIGS = [(phy, sp, n) for phy in ("default", "nopd") for sp in (25.0, 50.0) for n in (20, 50)]
 
 
-def reference(name, phy, sp, n):
-    return [r for r in rows(f"B_nist/{name}") if r["phy"] == phy and float(r["spacing_m"]) == sp and int(r["n"]) == n]
+KNEE_RUNS = 30
+
+
+def reference(name, phy, sp, n, folder="B_nist"):
+    return [r for r in rows(f"{folder}/{name}") if r["phy"] == phy and float(r["spacing_m"]) == sp and int(r["n"]) == n]
 
 
 def overall(delay_rows, metric):
@@ -31,13 +40,13 @@ def overall(delay_rows, metric):
 def summaries():
     cache = {}
 
-    def get(phy, sp, n):
-        if (phy, sp, n) not in cache:
+    def get(phy, sp, n, runs=RUNS):
+        if (phy, sp, n, runs) not in cache:
             cfg = NetworkConfig.from_dict(network_table("logdistance", phy))
-            runs = [run_load(cfg, n, sp, 10.0, 10.0, 300, seed=seed) for seed in range(1, RUNS + 1)]
-            cache[phy, sp, n] = summarize_load(runs, {"phy": phy, "topology": "line", "n": n, "spacing_m": sp},
-                                               "0.1-10")
-        return cache[phy, sp, n]
+            done = [run_load(cfg, n, sp, 10.0, 10.0, 300, seed=seed) for seed in range(1, runs + 1)]
+            cache[phy, sp, n, runs] = summarize_load(
+                done, {"phy": phy, "topology": "line", "n": n, "spacing_m": sp}, "0.1-10")
+        return cache[phy, sp, n, runs]
 
     return get
 
@@ -64,19 +73,12 @@ def test_busy_ratio(summaries, config):
     assert ours == pytest.approx(ref, rel=0.10)
 
 
-UNEXPLAINED = pytest.mark.xfail(
-    strict=True,
-    reason="nopd, 25 m, N=50: ns-3 defers about 12 % of the frames (mean access delay 42 us), the model "
-    "5-6 % (24 us) although busy ratio, PDR and loss causes agree; p95 falls on either side of that knee. "
-    "Not explained yet (docs/netmodel.md).",
-)
-DELAY_CASES = [pytest.param(c, s, marks=UNEXPLAINED if (c, s) == (("nopd", 25.0, 50), "p95_us") else ())
-               for c in CONFIGS for s in ("mean_us", "p95_us")]
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("config, stat", DELAY_CASES, ids=lambda v: ids(v) if isinstance(v, tuple) else v)
+@pytest.mark.parametrize("stat", ["mean_us", "p95_us"])
+@pytest.mark.parametrize("config", CONFIGS, ids=ids)
 def test_delivery_delay(summaries, config, stat):
-    ours = overall(summaries(*config).delay, "delay_enqueue_to_rx_end")[stat]
-    ref = float(overall(reference("load_delay.csv", *config), "delay_enqueue_to_rx_end")[stat])
+    knee = config[:2] == ("nopd", 25.0) and stat == "p95_us"
+    ours = overall(summaries(*config, runs=KNEE_RUNS if knee else RUNS).delay, "delay_enqueue_to_rx_end")[stat]
+    ref_rows = reference("load_delay.csv", *config, folder="B_nist_30runs" if knee else "B_nist")
+    ref = float(overall(ref_rows, "delay_enqueue_to_rx_end")[stat])
     assert ours == pytest.approx(ref, rel=0.10)
