@@ -9,9 +9,10 @@ The state machine follows ns-3 3.44 (``phy-entity.cc``, ``ofdm-phy.cc``, ``inter
   SINR >= ``preamble_snr_db`` and RSSI >= ``preamble_rssi_dbm`` (always, without preamble
   detection) and the receiver locks onto it; frames arriving while a frame is locked (or while
   transmitting) are interference only (half-duplex);
-* the SIGNAL field (8 µs after the 32 µs preamble, 3 Mb/s) and then the data field are decoded
-  chunk by chunk: every change of interference closes a chunk whose success probability comes
-  from the error model at that chunk's SINR; a failed SIGNAL aborts the reception;
+* the SIGNAL field (8 µs after the 32 µs preamble, 3 Mb/s) is judged at its end, the data field
+  at the frame's end; each span is cut into chunks of constant interference at the starts and ends
+  of the other frames on the air, and every chunk's bits are judged by the error model at that
+  chunk's SINR (ns-3 multiplies the same chunk success rates); a failed SIGNAL aborts the reception;
 * the medium is busy (CCA) while a frame is locked, and while the energy of frames not locked
   onto reaches the CCA threshold; the MAC sees busy ends through ``tx_end``, ``rx_end``,
   ``cca_end`` and whether the last reception failed (EIFS), like ns-3's ChannelAccessManager.
