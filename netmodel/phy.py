@@ -161,6 +161,8 @@ class PhyLayer:
         """Time until which the energy of the frames on the air at ``idx`` (receivers of ``fr``)
         stays at the CCA level."""
         frames = sorted(self._near(self.active.values(), fr), key=lambda g: g.end_s)
+        if len(frames) == 1:  # the energy that reaches the level is that of one frame
+            return np.full(idx.size, frames[0].end_s)
         ends = np.array([fr.end_s for fr in frames])
         mw = np.abs(np.stack([fr.mw_at[idx] for fr in frames]))  # frames x receivers
         after = mw.sum(axis=0) - np.cumsum(mw, axis=0)  # energy left after each end
