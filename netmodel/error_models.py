@@ -112,10 +112,8 @@ class NistErrorModel:
 
     def log_success(self, sinr, nbits, r: OfdmRate):
         """ln P(``nbits`` bits at rate ``r`` all correct) at linear ``sinr``; vectorised."""
-        with np.errstate(divide="ignore"):
-            db = 10.0 * np.log10(np.asarray(sinr, dtype=float))
-        per_bit = np.interp(db, TABLE_DB, self._table(r), left=_FLOOR, right=0.0)
-        return np.asarray(nbits, dtype=float) * per_bit
+        db = 10.0 * np.log10(np.maximum(sinr, 1e-30))
+        return np.asarray(nbits, dtype=float) * np.interp(db, TABLE_DB, self._table(r), left=_FLOOR, right=0.0)
 
 
 UBLOX_THRESHOLDS_DB = {3.0: 4.1, 4.5: 5.6, 6.0: 6.5, 9.0: 9.0, 12.0: 11.7, 18.0: 15.5, 24.0: 19.9, 27.0: 22.0}
