@@ -10,7 +10,7 @@ import msgspec
 import numpy as np
 
 from cosim.messages import Beacon, Reply, Report, Tick
-from vehicles import AutomatonParams, Controller, Sensing, StateReport, VdtParams
+from vehicles import AutomatonParams, Controller, Sensing, VdtParams
 
 
 @dataclass(frozen=True)
@@ -56,10 +56,6 @@ class HostConfig:
     schedule: SpeedSchedule | None = None
 
 
-def _report(r: Report) -> StateReport:
-    return StateReport(r.source, r.serial, r.t_gen_s, r.x_m, r.v_mps)
-
-
 class VehicleHost:
     """One vehicle's controller, its oracle twin (fed ground truth) and its beacon schedule.
 
@@ -81,10 +77,11 @@ class VehicleHost:
 
     def handle(self, tick: Tick) -> Reply:
         s = tick.sensing
-        accepted = sum(self.controller.receive(_report(d.report)) for d in tick.deliveries)
+        # a Report has the attributes of vehicles.StateReport: the controller takes it as it is
+        accepted = sum(self.controller.receive(d.report) for d in tick.deliveries)
         sensing = Sensing(s.t_s, s.x_m, s.v_mps, s.gap_m, s.rel_speed_mps)
         cmd = self.controller.step(sensing)
-        self.oracle.know_truth(_report(r) for r in tick.truth)
+        self.oracle.know_truth(tick.truth)
         oracle = self.oracle.step(sensing)
         return Reply(tick.step, self.vehicle_id, float(cmd.u_mps2), int(cmd.mode), cmd.alpha_t,
                      oracle.alpha_t, cmd.v_n, cmd.n_ahead, cmd.knowledge_age_s, bool(cmd.guarded),

@@ -39,6 +39,6 @@ def pick(*values: object) -> tuple[SimpleNamespace, tuple]:
 
     Returns the backend and the inputs as floats (all scalar) or as float arrays.
     """
-    if all(np.ndim(v) == 0 for v in values):
+    if all(type(v) is float or np.ndim(v) == 0 for v in values):
         return SCALAR, tuple(float(v) for v in values)
     return NUMPY, tuple(np.asarray(v, dtype=float) for v in values)

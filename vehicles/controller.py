@@ -102,7 +102,9 @@ class Controller:
         self.knowledge: dict[str, StateReport] = {}
 
     def receive(self, report: StateReport) -> bool:
-        """Take a received report; True if it is news (newer than what was known of its source)."""
+        """Take a received report; True if it is news (newer than what was known of its source).
+
+        Any object with the attributes of :class:`StateReport` will do (e.g. a wire message)."""
         if report.source == self.vehicle_id:
             return False
         known = self.knowledge.get(report.source)
