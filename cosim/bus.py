@@ -1,0 +1,72 @@
+"""The zenoh bus between the orchestrator and the agents: session configuration and key names.
+
+Topology: on loopback (the default) the orchestrator is a peer listening on a free port and every
+agent a peer connecting to it; with a zenoh router everyone is a client of the router (a 1.x router
+does not forward between peers). Every key lives under ``cosim/<run_id>/`` so that two runs on one
+machine or one router never see each other.
+"""
+from __future__ import annotations
+
+import json
+import socket
+from collections.abc import Sequence
+
+import zenoh
+
+CONNECT_TIMEOUT_MS = 10_000
+"""How long opening a session waits for its connect endpoints before failing (ms)."""
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that is free now (zenoh cannot report the port of a port-0 listener)."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def zenoh_config(listen: str | None = None, connect: Sequence[str] = (), *,
+                 mode: str = "peer") -> zenoh.Config:
+    """A session listening on ``listen`` only (None: no listener) and connecting to ``connect``.
+
+    No multicast or gossip scouting, so nothing is discovered beyond the given endpoints; opening
+    fails after ``CONNECT_TIMEOUT_MS`` if no connect endpoint answers.
+    """
+    cfg = zenoh.Config()
+    for key, value in (("mode", mode),
+                       ("scouting/multicast/enabled", False),
+                       ("scouting/gossip/enabled", False),
+                       ("listen/endpoints", [listen] if listen else []),
+                       ("connect/endpoints", list(connect)),
+                       ("connect/timeout_ms", CONNECT_TIMEOUT_MS),
+                       ("connect/exit_on_failure", True)):
+        cfg.insert_json5(key, json.dumps(value))
+    return cfg
+
+
+ORCHESTRATOR = "orchestrator"
+"""The name under which the orchestrator announces itself (``alive_key(run_id, ORCHESTRATOR)``)."""
+
+
+def tick_key(run_id: str, agent: str) -> str:
+    """Ticks to one agent: ``encode(list[Tick])``, one Tick per hosted vehicle."""
+    return f"cosim/{run_id}/tick/{agent}"
+
+
+def reply_key(run_id: str, agent: str) -> str:
+    """An agent's replies: ``encode(list[Reply])``."""
+    return f"cosim/{run_id}/reply/{agent}"
+
+
+def alive_key(run_id: str, agent: str) -> str:
+    """Liveliness token of an agent, or of the orchestrator (``agent=ORCHESTRATOR``)."""
+    return f"cosim/{run_id}/alive/{agent}"
+
+
+def stop_key(run_id: str) -> str:
+    """Any message here ends every agent of the run."""
+    return f"cosim/{run_id}/stop"
+
+
+def key_leaf(key: zenoh.KeyExpr | str) -> str:
+    """The last chunk of a key: the agent name of a reply or liveliness key."""
+    return str(key).rsplit("/", 1)[-1]
