@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .phy import call_at
 from .trace import Kind, Reason
 
 SLOT_S = 13e-6
@@ -193,8 +194,7 @@ class Station:
         self._timer_at = when
         self._timer_token += 1
         token = self._timer_token
-        ev = self.mac.env.timeout(when - now)
-        ev.callbacks.append(lambda _ev: self._timeout(token))
+        call_at(self.mac.env, when - now, lambda _ev: self._timeout(token))
 
     def _timeout(self, token):
         if token != self._timer_token:

@@ -21,6 +21,7 @@ Propagation delay is neglected (< 1 µs per 300 m).
 
 from __future__ import annotations
 
+from bisect import bisect_left
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,6 +31,31 @@ from .airtime import HEADER_S, PREAMBLE_S, SIGNAL_RATE
 from .error_models import error_model_from_config
 from .noise import dbm_to_mw, thermal_noise_dbm
 from .trace import Kind, Reason, Trace
+
+try:  # SimPy's event priorities (an initialised process runs before timeouts at the same time)
+    from simpy.events import NORMAL, URGENT
+except ImportError:  # pragma: no cover
+    NORMAL, URGENT = 1, 0
+
+
+class Call:
+    """A bare SimPy event that calls ``fn(event)`` when processed: a frame stage or a MAC timer
+    without the cost of a process and its generator (same place in the event queue as the
+    ``Timeout`` / process ``Initialize`` it stands for)."""
+
+    __slots__ = ("callbacks",)
+    _ok = True
+    _value = None
+
+    def __init__(self, fn):
+        self.callbacks = [fn]
+
+
+def call_at(env, delay: float, fn, priority=NORMAL) -> None:
+    """Run ``fn(event)`` after ``delay`` s (``env.schedule`` of a :class:`Call`)."""
+    if delay < 0:
+        raise ValueError(f"Negative delay {delay}")
+    env.schedule(Call(fn), priority, delay)
 
 
 @dataclass(frozen=True)
@@ -98,7 +124,7 @@ class Frame:
 
 
 class PhyLayer:
-    """The PHYs of all nodes as arrays; frames are SimPy processes (start, window end, SIGNAL end, end).
+    """The PHYs of all nodes as arrays; a frame is four scheduled stages (start, window end, SIGNAL end, end).
 
     ``mac`` must provide ``pending`` (bool array: node needs its backoff updated before a busy
     start), ``update_backoff(nodes)``, ``tx_ended(node)`` and ``received(nodes, frame)``.
@@ -191,9 +217,11 @@ class PhyLayer:
         cuts = sorted({t_from, t_to}.union(*((g.start_s, g.end_s) for g in others)))
         cuts = [t for t in cuts if t_from <= t <= t_to]
         interference = np.zeros((len(cuts) - 1, own.size))
-        for g in others:
-            on = [k for k in range(len(cuts) - 1) if g.start_s <= cuts[k] < g.end_s]
-            interference[on] += np.abs(g.mw_at[nodes])
+        last = len(cuts) - 1
+        for g in others:  # g is on in the chunks [lo, hi): the cuts are sorted
+            lo, hi = bisect_left(cuts, g.start_s), min(bisect_left(cuts, g.end_s), last)
+            if lo < hi:
+                interference[lo:hi] += np.abs(g.mw_at[nodes])
         nbits = np.floor(np.diff(cuts) * rate.bits_per_s + 1e-6)[:, None]
         return em.log_success(own / (noise + interference), nbits, rate).sum(axis=0)
 
@@ -225,15 +253,15 @@ class PhyLayer:
         fr = Frame(self._next_id, sender, now, now + duration, rate, wsm, rx_idx, rx_dbm, mw, mw_at,
                    float(position_m[0]), float(position_m[1]))
         self._next_id += 1
-        s = np.array([sender])
         self._abort_at_sender(sender)
-        self._notify_mac(s)
+        if self.mac.pending[sender]:
+            self.mac.stations[sender].update_backoff()
         self.tx_end[sender] = fr.end_s
         self.rx_ok[sender] = True
-        self._busy(s, fr.end_s)
+        self._busy_log.append((sender, now, fr.end_s))
         w0, w1 = self.window
         self.tx_s[sender] += max(0.0, min(fr.end_s, w1) - max(now, w0))
-        self.env.process(self._on_air(fr))
+        call_at(self.env, 0, lambda _ev: self._stage_start(fr), URGENT)  # where a process would start
         return fr
 
     def _abort_at_sender(self, sender: int):
@@ -248,18 +276,21 @@ class PhyLayer:
             for ofr in self.active.values():
                 ofr.mw_at[sender] = -abs(ofr.mw_at[sender])
 
-    def _on_air(self, fr: Frame):
+    # stages of a frame on the air, scheduled exactly as the timeouts of a SimPy process would be
+    def _stage_start(self, fr: Frame):
         self._start(fr)
         if self.ideal:
-            yield self.env.timeout(fr.end_s - fr.start_s)
-            self._end_ideal(fr)
+            call_at(self.env, fr.end_s - fr.start_s, lambda _ev: self._end_ideal(fr))
             return
-        yield self.env.timeout(self.p.window_s)
+        call_at(self.env, self.p.window_s, lambda _ev: self._stage_window(fr))
+
+    def _stage_window(self, fr: Frame):
         self._end_window(fr)
-        yield self.env.timeout(fr.start_s + HEADER_S - self.env.now)
+        call_at(self.env, fr.start_s + HEADER_S - self.env.now, lambda _ev: self._stage_signal(fr))
+
+    def _stage_signal(self, fr: Frame):
         self._end_signal(fr)
-        yield self.env.timeout(fr.end_s - self.env.now)
-        self._end(fr)
+        call_at(self.env, fr.end_s - self.env.now, lambda _ev: self._end(fr))
 
     def _start(self, fr: Frame):
         now = self.env.now
@@ -380,10 +411,17 @@ class PhyLayer:
         """(RX + CCA busy, RX + CCA + own TX) share of the busy window per node, up to now."""
         w0, w1 = self.window[0], min(self.window[1], self.env.now)
         busy = np.zeros(self.n)
-        if self._busy_log:
-            nodes = np.concatenate([np.atleast_1d(i) for i, _, _ in self._busy_log])
-            start = np.concatenate([np.broadcast_to(t, np.shape(np.atleast_1d(i))) for i, t, _ in self._busy_log])
-            end = np.concatenate([np.broadcast_to(u, np.shape(np.atleast_1d(i))) for i, _, u in self._busy_log])
+        log = self._busy_log
+        if log:
+            parts = [np.atleast_1d(i) if isinstance(i, (int, np.integer)) else i for i, _, _ in log]
+            sizes = np.array([p.size for p in parts])
+            nodes = np.concatenate(parts)
+            start = np.repeat(np.array([t for _, t, _ in log], dtype=float), sizes)
+            scalar = np.array([isinstance(u, float) for _, _, u in log])
+            end = np.repeat(np.array([u if sc else np.nan for (_, _, u), sc in zip(log, scalar)], dtype=float),
+                            sizes)
+            if not scalar.all():
+                end[np.repeat(~scalar, sizes)] = np.concatenate([u for (_, _, u), sc in zip(log, scalar) if not sc])
             start, end = np.maximum(start, w0), np.minimum(end, w1)
             keep = end > start
             busy = union_length_per_node(nodes[keep], start[keep], end[keep], self.n)

@@ -57,6 +57,8 @@ class Trace:
 
     def __init__(self, kinds=None):
         self.kinds = None if kinds is None else frozenset(Kind(k) for k in kinds)
+        # scalar rows (with the number of batches recorded before them, for the recording order)
+        # and batches of rows (dicts of columns) are kept apart and merged by ``columns``
         self._batches: list[dict] = []
         self._rows: list[tuple] = []
 
@@ -68,7 +70,7 @@ class Trace:
         """Record one event (scalars)."""
         if self.kinds is None or kind in self.kinds:
             self._rows.append((kind, time_s, node, source, serial, rx_power_dbm, sinr_db, delay_s, reason,
-                               sender, hops))
+                               sender, hops, len(self._batches)))
 
     def events(self, kind, time_s, node, source, serial, rx_power_dbm=np.nan, sinr_db=np.nan,
                delay_s=np.nan, reason=Reason.NONE, sender=-1, hops=-1):
@@ -78,30 +80,31 @@ class Trace:
         node = np.asarray(node)
         if node.size == 0:
             return
-        self._flush_rows()
         self._batches.append(dict(kind=kind, time_s=time_s, node=node, source=source, serial=serial,
                                   rx_power_dbm=rx_power_dbm, sinr_db=sinr_db, delay_s=delay_s, reason=reason,
                                   sender=sender, hops=hops))
 
-    def _flush_rows(self):
-        if self._rows:
-            rows = list(zip(*self._rows))
-            self._batches.append({c: np.asarray(rows[i]) for i, c in enumerate(COLUMNS)})
-            self._rows = []
-
     def columns(self) -> dict[str, np.ndarray]:
         """All recorded events as numpy columns, ordered by time, then by recording order."""
-        self._flush_rows()
-        parts = self._batches
+        rows, parts = self._rows, self._batches
+        m = len(rows)
         sizes = [np.size(p["node"]) for p in parts]
-        bounds = np.r_[0, np.cumsum(sizes, dtype=np.int64)]
+        bounds = m + np.r_[0, np.cumsum(sizes, dtype=np.int64)]
+        by_col = list(zip(*rows)) if rows else None
         out = {}
-        for c in COLUMNS:
+        for i, c in enumerate(COLUMNS):
             col = np.empty(int(bounds[-1]), dtype=np.float64 if c in _FLOAT else np.int64)
+            if m:
+                col[:m] = np.asarray(by_col[i])
             for p, lo, hi in zip(parts, bounds[:-1], bounds[1:]):
                 col[lo:hi] = p[c]
             out[c] = col
-        order = np.argsort(out["time_s"], kind="stable")
+        # recording order: a row recorded after k batches comes after batch k-1 and before batch k
+        seq = np.empty(int(bounds[-1]), dtype=np.int64)
+        if m:
+            seq[:m] = 2 * np.asarray(by_col[len(COLUMNS)], dtype=np.int64)
+        seq[m:] = 2 * np.repeat(np.arange(len(parts), dtype=np.int64), sizes) + 1
+        order = np.lexsort((np.arange(seq.size), seq, out["time_s"]))
         return {c: v[order] for c, v in out.items()}
 
     def drain(self) -> dict[str, np.ndarray]:
@@ -109,6 +112,7 @@ class Trace:
         (for writing a long run's trace incrementally)."""
         cols = self.columns()
         self._batches = []
+        self._rows = []
         return cols
 
     def to_arrow(self, cols: dict[str, np.ndarray] | None = None):
