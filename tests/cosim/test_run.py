@@ -139,3 +139,32 @@ def test_long_road_with_200_vehicles_runs(tmp_path):
     summary = run(s, tmp_path, quiet=True)
     assert summary["status"] == "ok" and len(summary["vehicles"]) == 200
     assert summary["network"]["delivered"] > 0
+
+
+def test_ring_road_run_and_replot(tmp_path):
+    path = tmp_path / "ring.toml"
+    path.write_text('[run]\nduration_s = 3.0\n[road]\nkind = "ring"\nlength_m = 3000.0\n'
+                    '[transport]\nkind = "inproc"\n[platoon]\nn = 12\nx_m = 1500.0\nv_mps = 20.0\n'
+                    'equilibrium = true\n')
+    from cosim.cli import main
+
+    assert main(["run", str(path), "--quiet", "--out", str(tmp_path / "run")]) == 0
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["status"] == "ok" and summary["collisions"] == 0
+    # on the ring the leader senses the last vehicle ahead of it, 3000 m round
+    v = pq.read_table(tmp_path / "run" / "vehicles.parquet").to_pydict()
+    leader_gaps = [g for vid, g in zip(v["vehicle"], v["gap_m"]) if vid == "v1"]
+    assert all(np.isfinite(leader_gaps))
+    for png in (tmp_path / "run" / "plots").glob("*.png"):
+        png.unlink()
+    assert main(["plot", str(tmp_path / "run")]) == 0
+    assert {p.name for p in (tmp_path / "run" / "plots").glob("*.png")} == {
+        "gaps.png", "speeds.png", "accelerations.png", "alpha_t.png", "modes.png", "phase.png"}
+
+
+def test_gui_without_a_display_is_a_clear_error(tmp_path, monkeypatch, capsys):
+    from cosim.cli import main
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    assert main(["run", "paper", "--gui", "--quiet", "--out", str(tmp_path / "g")]) == 2
+    assert "--gui" in capsys.readouterr().err
