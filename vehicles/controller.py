@@ -100,6 +100,7 @@ class Controller:
         self._target_speed = target_speed
         self._params_at: dict[float, AutomatonParams] = {params.v_des: params}
         self.knowledge: dict[str, StateReport] = {}
+        self._oldest_s = math.inf  # a lower bound of the generation times known
 
     def receive(self, report: StateReport) -> bool:
         """Take a received report; True if it is news (newer than what was known of its source).
@@ -111,11 +112,13 @@ class Controller:
         if known is not None and report.t_gen_s <= known.t_gen_s:
             return False
         self.knowledge[report.source] = report
+        self._oldest_s = min(self._oldest_s, report.t_gen_s)
         return True
 
     def know_truth(self, reports: Iterable[StateReport]) -> None:
         """Replace all knowledge by ground truth (the oracle that experiments compare against)."""
         self.knowledge = {r.source: r for r in reports if r.source != self.vehicle_id}
+        self._oldest_s = min((r.t_gen_s for r in self.knowledge.values()), default=math.inf)
 
     def _params(self, t_s: float) -> AutomatonParams:
         if self._target_speed is None:
@@ -128,8 +131,10 @@ class Controller:
     def step(self, sensing: Sensing) -> Command:
         """The command for this sample."""
         t = sensing.t_s
-        self.knowledge = {s: r for s, r in self.knowledge.items()
-                          if t - r.t_gen_s <= self._staleness_s}
+        if t - self._oldest_s > self._staleness_s:  # something may be stale: forget it
+            self.knowledge = {s: r for s, r in self.knowledge.items()
+                              if t - r.t_gen_s <= self._staleness_s}
+            self._oldest_s = min((r.t_gen_s for r in self.knowledge.values()), default=math.inf)
         ahead = [r for r in self.knowledge.values()
                  if r.x_m + r.v_mps * (t - r.t_gen_s) > sensing.x_m]
         vdt = self._vdt.update(t, sensing.v_mps, [r.v_mps for r in ahead])
