@@ -38,6 +38,7 @@ class Channel:
         """Move the nodes (array of shape (n, 2), m); clears the per-sender cache."""
         self.positions_m = np.asarray(positions_m, dtype=float).reshape(-1, 2)
         self._cache: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._links: dict[tuple[int, float], tuple] = {}  # without fading: links per (sender, power)
 
     @property
     def n(self) -> int:
@@ -56,7 +57,19 @@ class Channel:
 
     def links(self, sender: int, tx_power_dbm: float, rng: np.random.Generator):
         """Receivers of one transmission: (indices, rx power dBm, distances m) above sensitivity,
-        and (indices, rx power dBm) of the candidates that fell below it."""
+        and (indices, rx power dBm) of the candidates that fell below it.
+
+        Without fading the result is cached per sender and power: the same arrays are returned
+        (callers must not modify them)."""
+        if self.fading is None:
+            hit = self._links.get((sender, tx_power_dbm))
+            if hit is None:
+                idx, dist, loss = self.candidates(sender)
+                rx_dbm = tx_power_dbm - loss
+                ok = rx_dbm >= self.sensitivity_dbm
+                hit = idx[ok], rx_dbm[ok], dist[ok], idx[~ok], rx_dbm[~ok]
+                self._links[sender, tx_power_dbm] = hit
+            return hit
         idx, dist, loss = self.candidates(sender)
         rx_dbm = tx_power_dbm - loss
         if self.fading is not None:

@@ -82,14 +82,14 @@ class Station:
     # -- medium ----------------------------------------------------------------------------
     def _grant_start(self):
         phy, n = self.mac.phy, self.node
-        rx = float(phy.rx_end[n])
-        if not phy.rx_ok[n] and rx <= self.mac.env.now:
+        rx = phy.rx_end.item(n)
+        if not phy.rx_ok.item(n) and rx <= self.mac.env.now:
             rx += EIFS_NO_DIFS_S
-        return max(rx, float(phy.cca_end[n]), float(phy.tx_end[n])) + SIFS_S
+        return max(rx, phy.cca_end.item(n), phy.tx_end.item(n)) + SIFS_S
 
     def _busy(self):
         phy, n, now = self.mac.phy, self.node, self.mac.env.now
-        return phy.rx_end[n] > now or phy.tx_end[n] > now or phy.cca_end[n] > now
+        return phy.rx_end.item(n) > now or phy.tx_end.item(n) > now or phy.cca_end.item(n) > now
 
     def _backoff_start(self, ac, grant):
         return max(ac.backoff_start, grant + ac.aifsn * SLOT_S)

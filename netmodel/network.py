@@ -45,6 +45,7 @@ class Network:
         self.mac = Mac(env, n, config.mac, config.profile, self.phy, self.trace, self.rng,
                        self._transmit, self._deliver)
         self.phy.mac = self.mac
+        self.phy.links_cached = self.channel.fading is None
         self.serials = SerialCounter()
         relay_rng, impairment_rng = self.rng.spawn(2)  # the radio's random stream stays the same
         self.messaging = Messaging(self, config.relay, config.budget, config.impairment, relay_rng,

@@ -21,6 +21,7 @@ Propagation delay is neglected (< 1 µs per 300 m).
 
 from __future__ import annotations
 
+import math
 from bisect import bisect_left
 from dataclasses import dataclass
 
@@ -140,6 +141,10 @@ class PhyLayer:
         self.active: dict[int, Frame] = {}
         self._next_id = 0
         self._airtime_s: dict[tuple, float] = {}
+        # links without fading come from the Channel's cache (the same arrays for a sender while the
+        # positions stay): their powers in mW, by id(rx dBm array) -> (it, rx indices, mW, dense mW)
+        self.links_cached = False
+        self._mw: dict[int, tuple] = {}
         f = lambda v: np.full(n, v, dtype=float)  # noqa: E731
         i = lambda v: np.full(n, v, dtype=np.int64)  # noqa: E731
         # MAC view of the medium (ns-3 ChannelAccessManager m_lastTxEnd, m_lastRx, m_lastBusyEnd)
@@ -172,7 +177,8 @@ class PhyLayer:
     def _extend_cca(self, idx, until):
         """CCA busy until ``until`` (array) where that is later than now."""
         keep = until > self.env.now
-        idx, until = idx[keep], until[keep]
+        if not keep.all():
+            idx, until = idx[keep], until[keep]
         if idx.size:
             self._notify_mac(idx)
             self.cca_end[idx] = np.maximum(self.cca_end[idx], until)
@@ -190,7 +196,9 @@ class PhyLayer:
         if len(frames) == 1:  # the energy that reaches the level is that of one frame
             return np.full(idx.size, frames[0].end_s)
         ends = np.array([fr.end_s for fr in frames])
-        mw = np.abs(np.stack([fr.mw_at[idx] for fr in frames]))  # frames x receivers
+        mw = np.stack([fr.mw_at[idx] for fr in frames])  # frames x receivers
+        if self.ideal:  # (negative powers mark receivers that cannot hear a frame)
+            mw = np.abs(mw)
         after = mw.sum(axis=0) - np.cumsum(mw, axis=0)  # energy left after each end
         return ends[np.argmax(after < self.p.cca_mw, axis=0)]
 
@@ -213,7 +221,7 @@ class PhyLayer:
         own = fr.mw_at[nodes]
         em, noise = self.p.error_model, self.p.noise_mw
         if not others:
-            return em.log_success(own / noise, np.floor((t_to - t_from) * rate.bits_per_s + 1e-6), rate)
+            return em.log_success(own / noise, float(math.floor((t_to - t_from) * rate.bits_per_s + 1e-6)), rate)
         cuts = sorted({t_from, t_to}.union(*((g.start_s, g.end_s) for g in others)))
         cuts = [t for t in cuts if t_from <= t <= t_to]
         interference = np.zeros((len(cuts) - 1, own.size))
@@ -221,14 +229,20 @@ class PhyLayer:
         for g in others:  # g is on in the chunks [lo, hi): the cuts are sorted
             lo, hi = bisect_left(cuts, g.start_s), min(bisect_left(cuts, g.end_s), last)
             if lo < hi:
-                interference[lo:hi] += np.abs(g.mw_at[nodes])
+                interference[lo:hi] += g.mw_at[nodes]  # (never negative outside the disk model)
         nbits = np.floor(np.diff(cuts) * rate.bits_per_s + 1e-6)[:, None]
         return em.log_success(own / (noise + interference), nbits, rate).sum(axis=0)
 
     def _sinr_db(self, fr: Frame, nodes):
         """SINR of ``fr`` at ``nodes`` now (frame still counted in total_mw), dB."""
-        own = np.abs(fr.mw_at[nodes])
+        own = fr.mw_at[nodes]
+        if self.ideal:
+            own = np.abs(own)
         return 10 * np.log10(own / (self.p.noise_mw + np.maximum(self.total_mw[nodes] - own, 0.0)))
+
+    @property
+    def _trace_failed(self) -> bool:
+        return self.trace.wants(Kind.RX_FAILED)
 
     def _drop(self, fr: Frame, sel, reason: Reason):
         """Trace rx_failed for the receivers ``sel`` (bool mask or indices into fr.rx_idx)."""
@@ -247,9 +261,17 @@ class PhyLayer:
             duration = float(airtime.ppdu_duration_s(psdu_bytes, rate, self.p.rounding))
             self._airtime_s[psdu_bytes, rate.mbps] = duration
         rx_idx, rx_dbm = links
-        mw = dbm_to_mw(rx_dbm)
-        mw_at = np.zeros(self.n)
-        mw_at[rx_idx] = mw
+        hit = self._mw.get(id(rx_dbm)) if self.links_cached else None
+        if hit is None or hit[0] is not rx_dbm or hit[1] is not rx_idx:
+            mw = dbm_to_mw(rx_dbm)
+            mw_at = np.zeros(self.n)
+            mw_at[rx_idx] = mw
+            if self.links_cached:
+                if len(self._mw) >= self.n:  # positions changed (the channel returns new arrays)
+                    self._mw.clear()
+                self._mw[id(rx_dbm)] = (rx_dbm, rx_idx, mw, mw_at.copy())
+        else:
+            mw, mw_at = hit[2], hit[3].copy()
         fr = Frame(self._next_id, sender, now, now + duration, rate, wsm, rx_idx, rx_dbm, mw, mw_at,
                    float(position_m[0]), float(position_m[1]))
         self._next_id += 1
@@ -306,23 +328,27 @@ class PhyLayer:
             self._extend_cca(r, np.full(r.size, fr.end_s))
             return
         tx = self.tx_end[r] > now
-        busy = ~tx & (self.lock_frame[r] >= 0)
-        detecting = ~tx & ~busy & (self.det_frame[r] >= 0)
+        blocked = tx | (self.lock_frame[r] >= 0)  # transmitting, or busy receiving a locked frame
+        det = self.det_frame[r]
+        detecting = (det >= 0) & ~blocked
         stronger = detecting & (mw > self.det_mw[r])
-        for sel, reason in ((tx, Reason.TRANSMITTING), (busy, Reason.BUSY_RECEIVING),
-                            (detecting & ~stronger, Reason.BUSY_RECEIVING)):
-            if sel.any():
-                self._drop(fr, sel, reason)
+        if self._trace_failed:
+            for sel, reason in ((tx, Reason.TRANSMITTING), (blocked & ~tx, Reason.BUSY_RECEIVING),
+                                (detecting & ~stronger, Reason.BUSY_RECEIVING)):
+                if sel.any():
+                    self._drop(fr, sel, reason)
+        start = ~(blocked | detecting)
         if stronger.any():  # the weaker frame in the window loses it
-            for fid in np.unique(self.det_frame[r[stronger]]):
-                ofr = self.active[fid]
-                lost = np.isin(ofr.rx_idx, r[stronger & (self.det_frame[r] == fid)])
-                self._drop(ofr, lost, Reason.BUSY_RECEIVING)
-        start = (~tx & ~busy & ~detecting) | stronger
+            if self._trace_failed:
+                for fid in np.unique(det[stronger]):
+                    ofr = self.active[fid]
+                    lost = np.isin(ofr.rx_idx, r[stronger & (det == fid)])
+                    self._drop(ofr, lost, Reason.BUSY_RECEIVING)
+            start |= stronger
         j = r[start]
         self.det_frame[j], self.det_mw[j] = fr.id, mw[start]
         # energy of a frame not locked onto may keep CCA busy after the current TX / SIGNAL field
-        not_rx = (tx | busy) & (self.rx_end[r] <= now)
+        not_rx = blocked & (self.rx_end[r] <= now)
         if not_rx.any():
             self._cca_from_energy(r[not_rx], fr)
 
@@ -332,14 +358,20 @@ class PhyLayer:
             return
         j = fr.rx_idx[mine]
         self.det_frame[j] = -1
-        mw = fr.rx_mw[mine]
-        sinr = mw / (self.p.noise_mw + np.maximum(self.total_mw[j] - mw, 0.0))
-        ok = self.p.detected(fr.rx_dbm[mine], sinr)
+        p = self.p
+        total = self.total_mw[j]
+        if p.preamble_detection:
+            mw = fr.rx_mw[mine]
+            ok = ((mw / (p.noise_mw + np.maximum(total - mw, 0.0))) >= p.preamble_snr) & (
+                fr.rx_dbm[mine] >= p.preamble_rssi_dbm)
+        else:
+            ok = np.ones(j.size, bool)
         self.lock_frame[j[ok]] = fr.id
         busy_until = np.where(ok, fr.start_s + HEADER_S, self.env.now)  # locked: CCA busy to the SIGNAL end
         if not ok.all():
-            self._drop(fr, np.nonzero(mine)[0][~ok], Reason.PREAMBLE_NOT_DETECTED)
-            loud = ~ok & (self.total_mw[j] >= self.p.cca_mw)  # not detected: busy while the energy lasts
+            if self._trace_failed:
+                self._drop(fr, np.nonzero(mine)[0][~ok], Reason.PREAMBLE_NOT_DETECTED)
+            loud = ~ok & (total >= p.cca_mw)  # not detected: busy while the energy lasts
             if loud.any():
                 busy_until[loud] = self._energy_busy_until(j[loud], fr)
         self._extend_cca(j, busy_until)
@@ -352,7 +384,8 @@ class PhyLayer:
         log_ok = self._log_success(fr, j, fr.start_s + PREAMBLE_S, fr.start_s + HEADER_S, SIGNAL_RATE)
         ok = self.rng.random(j.size) < np.exp(log_ok)
         if (~ok).any():
-            self._drop(fr, np.nonzero(mine)[0][~ok], Reason.HEADER_ERROR)
+            if self._trace_failed:
+                self._drop(fr, np.nonzero(mine)[0][~ok], Reason.HEADER_ERROR)
             self.lock_frame[j[~ok]] = -1
             self._cca_from_energy(j[~ok], fr)
         k = j[ok]
@@ -372,11 +405,14 @@ class PhyLayer:
         if j.size:
             self.lock_frame[j] = -1
             ok = self.rng.random(j.size) < np.exp(self._log_success(fr, j, fr.start_s + HEADER_S, fr.end_s, fr.rate))
-            self.rx_ok[j] = ok | (not self.mac.eifs)
-            if (~ok).any():
-                self._drop(fr, np.nonzero(mine)[0][~ok], Reason.PAYLOAD_ERROR)
-            if ok.any():
-                self._delivered(fr, np.nonzero(mine)[0][ok])
+            self.rx_ok[j] = ok if self.mac.eifs else True
+            if ok.all():
+                self._delivered(fr, mine)
+            else:
+                if self._trace_failed:
+                    self._drop(fr, np.nonzero(mine)[0][~ok], Reason.PAYLOAD_ERROR)
+                if ok.any():
+                    self._delivered(fr, np.nonzero(mine)[0][ok])
         self._off_air(fr)
         self.recent = [g for g in self.recent if g.end_s > now - self._longest_s]
         self._cca_from_energy(j, fr)
