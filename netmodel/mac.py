@@ -100,10 +100,12 @@ class Station:
     def update_backoff(self):
         """Count down the idle slots elapsed so far (ns-3 ``UpdateBackoff``; an AC without
         slots left keeps its backoff start, which only matters through max() with later grants)."""
-        now, grant = self.mac.env.now, self._grant_start()
+        now, grant = self.mac.env.now, None
         for ac in self._acs:
             if ac.slots:
-                start = self._backoff_start(ac, grant)
+                if grant is None:
+                    grant = self._grant_start()
+                start = max(ac.backoff_start, grant + ac.aifsn * SLOT_S)
                 if start <= now + _EPS:
                     n = min(int((now - start) / SLOT_S + 1e-6) + 1, ac.slots)
                     ac.slots -= n

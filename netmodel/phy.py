@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_left
+from operator import attrgetter
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,6 +51,9 @@ class Call:
 
     def __init__(self, fn):
         self.callbacks = [fn]
+
+
+_END_S = attrgetter("end_s")
 
 
 def call_at(env, delay: float, fn, priority=NORMAL) -> None:
@@ -128,7 +132,8 @@ class PhyLayer:
     """The PHYs of all nodes as arrays; a frame is four scheduled stages (start, window end, SIGNAL end, end).
 
     ``mac`` must provide ``pending`` (bool array: node needs its backoff updated before a busy
-    start), ``update_backoff(nodes)``, ``tx_ended(node)`` and ``received(nodes, frame)``.
+    start), ``stations`` (each with ``update_backoff()``), ``eifs``, ``tx_ended(node)`` and
+    ``received(nodes, frame)``.
     ``busy_window_s`` is the (start, end) over which busy time is accumulated.
     """
 
@@ -172,7 +177,9 @@ class PhyLayer:
     def _notify_mac(self, idx):
         pend = idx[self.mac.pending[idx]]
         if pend.size:
-            self.mac.update_backoff(pend)
+            stations = self.mac.stations
+            for i in pend.tolist():
+                stations[i].update_backoff()
 
     def _extend_cca(self, idx, until):
         """CCA busy until ``until`` (array) where that is later than now."""
@@ -192,9 +199,12 @@ class PhyLayer:
     def _energy_busy_until(self, idx, fr: Frame):
         """Time until which the energy of the frames on the air at ``idx`` (receivers of ``fr``)
         stays at the CCA level."""
-        frames = sorted(self._near(self.active.values(), fr), key=lambda g: g.end_s)
+        frames = sorted(self._near(self.active.values(), fr), key=_END_S)
         if len(frames) == 1:  # the energy that reaches the level is that of one frame
             return np.full(idx.size, frames[0].end_s)
+        if len(frames) == 2 and not self.ideal:  # the general case below, written out for two frames
+            first, second = frames[0].mw_at[idx], frames[1].mw_at[idx]
+            return np.where((first + second) - first < self.p.cca_mw, frames[0].end_s, frames[1].end_s)
         ends = np.array([fr.end_s for fr in frames])
         mw = np.stack([fr.mw_at[idx] for fr in frames])  # frames x receivers
         if self.ideal:  # (negative powers mark receivers that cannot hear a frame)
@@ -216,7 +226,7 @@ class PhyLayer:
         other frames on the air; each chunk's bits are judged at that chunk's SINR.
         """
         x, y, near2 = fr.x_m, fr.y_m, self._near2
-        others = [g for g in self.recent if g.start_s < t_to and g.end_s > t_from and g is not fr
+        others = [g for g in self.recent if g.end_s > t_from and g.start_s < t_to and g is not fr
                   and (g.x_m - x) ** 2 + (g.y_m - y) ** 2 <= near2]
         own = fr.mw_at[nodes]
         em, noise = self.p.error_model, self.p.noise_mw
@@ -230,7 +240,8 @@ class PhyLayer:
             lo, hi = bisect_left(cuts, g.start_s), min(bisect_left(cuts, g.end_s), last)
             if lo < hi:
                 interference[lo:hi] += g.mw_at[nodes]  # (never negative outside the disk model)
-        nbits = np.floor(np.diff(cuts) * rate.bits_per_s + 1e-6)[:, None]
+        bps = rate.bits_per_s
+        nbits = np.array([[math.floor((b - a) * bps + 1e-6)] for a, b in zip(cuts, cuts[1:])], dtype=float)
         return em.log_success(own / (noise + interference), nbits, rate).sum(axis=0)
 
     def _sinr_db(self, fr: Frame, nodes):
@@ -302,17 +313,17 @@ class PhyLayer:
     def _stage_start(self, fr: Frame):
         self._start(fr)
         if self.ideal:
-            call_at(self.env, fr.end_s - fr.start_s, lambda _ev: self._end_ideal(fr))
+            self.env.schedule(Call(lambda _ev: self._end_ideal(fr)), NORMAL, fr.end_s - fr.start_s)
             return
-        call_at(self.env, self.p.window_s, lambda _ev: self._stage_window(fr))
+        self.env.schedule(Call(lambda _ev: self._stage_window(fr)), NORMAL, self.p.window_s)
 
     def _stage_window(self, fr: Frame):
         self._end_window(fr)
-        call_at(self.env, fr.start_s + HEADER_S - self.env.now, lambda _ev: self._stage_signal(fr))
+        self.env.schedule(Call(lambda _ev: self._stage_signal(fr)), NORMAL, fr.start_s + HEADER_S - self.env.now)
 
     def _stage_signal(self, fr: Frame):
         self._end_signal(fr)
-        call_at(self.env, fr.end_s - self.env.now, lambda _ev: self._end(fr))
+        self.env.schedule(Call(lambda _ev: self._end(fr)), NORMAL, fr.end_s - self.env.now)
 
     def _start(self, fr: Frame):
         now = self.env.now
@@ -393,7 +404,7 @@ class PhyLayer:
             self._notify_mac(k)
             self.rx_end[k] = fr.end_s
             self.rx_ok[k] = True
-            self._busy(k, np.full(k.size, fr.end_s))
+            self._busy(k, fr.end_s)
 
     def _end(self, fr: Frame):
         del self.active[fr.id]
