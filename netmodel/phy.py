@@ -234,6 +234,12 @@ class PhyLayer:
             return em.log_success(own / noise, float(math.floor((t_to - t_from) * rate.bits_per_s + 1e-6)), rate)
         cuts = sorted({t_from, t_to}.union(*((g.start_s, g.end_s) for g in others)))
         cuts = [t for t in cuts if t_from <= t <= t_to]
+        if len(cuts) == 2:  # one chunk: every other frame covers the whole span (the general case below)
+            interference = others[0].mw_at[nodes]
+            for g in others[1:]:
+                interference = interference + g.mw_at[nodes]
+            return em.log_success(own / (noise + interference),
+                                  float(math.floor((t_to - t_from) * rate.bits_per_s + 1e-6)), rate)
         interference = np.zeros((len(cuts) - 1, own.size))
         last = len(cuts) - 1
         for g in others:  # g is on in the chunks [lo, hi): the cuts are sorted
