@@ -35,6 +35,7 @@ import numpy as np
 
 from .dedup import DuplicateFilter, Verdict
 from .impairment import Impairment
+from .phy import URGENT, call_at
 from .trace import Kind
 
 
@@ -112,14 +113,16 @@ class Messaging:
             self._event(Kind.BUDGET_DROPPED, node, wsm, sender, hops,
                         delay_s=self.env.now + extra - wsm.generated_s)
             return
-        if extra > 0.0:
-            self.env.process(self._deliver_later(node, wsm, sender, hops, extra))
+        if extra > 0.0:  # (scheduled as a process would be: started now, then a timeout)
+            self._later(extra, lambda: self._deliver(node, wsm, sender, hops))
         else:
             self._deliver(node, wsm, sender, hops)
 
-    def _deliver_later(self, node, wsm, sender, hops, extra_s):
-        yield self.env.timeout(extra_s)
-        self._deliver(node, wsm, sender, hops)
+    def _later(self, delay_s, fn) -> None:
+        """Run ``fn()`` after ``delay_s``, at the place in the event queue of a SimPy process
+        started now whose first statement is ``yield env.timeout(delay_s)``."""
+        env = self.env
+        call_at(env, 0, lambda _ev: call_at(env, delay_s, lambda _ev2: fn()), URGENT)
 
     def _deliver(self, node, wsm, sender, hops):
         self._event(Kind.DELIVERED, node, wsm, sender, hops, delay_s=self.env.now - wsm.generated_s)
@@ -145,7 +148,7 @@ class Messaging:
             wait = r.processing_delay_s + r.assessment_delay_s * max(0.0, 1.0 - d / r.range_m)
         key = (node, wsm.source, wsm.serial)
         self._pending[key] = (sender, d)
-        self.env.process(self._forward_after(key, wsm, wait))
+        self._later(wait, lambda: self._forward_after(key, wsm))
 
     def _maybe_suppress(self, node, wsm, sender) -> None:
         """Distance policy: a copy forwarded by a node farther from the previous hop cancels ours."""
@@ -156,8 +159,7 @@ class Messaging:
         if sender != heard_from and self._distance_m(sender, heard_from) > d:
             del self._pending[key]
 
-    def _forward_after(self, key, wsm, wait_s):
-        yield self.env.timeout(wait_s)
+    def _forward_after(self, key, wsm):
         if self._pending.pop(key, None) is None:
             return  # suppressed
         node = key[0]
