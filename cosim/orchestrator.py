@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import signal
 import sys
+import threading
 import time
 import uuid
 from pathlib import Path
@@ -45,6 +46,25 @@ class Progress:
         sys.stderr.flush()
 
 
+class StopRequest:
+    """SIGINT/SIGTERM handler: the first asks the loop to stop after the current step (so every
+    recorded step is whole), a second one interrupts at once."""
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def __call__(self, signum, frame) -> None:
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def install(self) -> dict:
+        """Install for SIGINT and SIGTERM (main thread only); returns the previous handlers."""
+        if threading.current_thread() is not threading.main_thread():
+            return {}
+        return {sig: signal.signal(sig, self) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+
 def _transport(scenario: Scenario, out: Path):
     entries = scenario.host_entries()
     t = scenario.transport
@@ -76,10 +96,11 @@ def run(scenario: Scenario, out: Path, gui: bool = False, quiet: bool = False) -
     write_json(out / "summary.json", {**base, "status": "running"})
     p, run_cfg = scenario.automaton, scenario.run
     n_steps = int(round(run_cfg.duration_s / run_cfg.step_s))
-    status, error, collisions, k = "ok", None, [], 0
+    status, error, collisions, done = "ok", None, [], 0
     t_wall = time.perf_counter()
     sim = transport = recorder = None
-    previous_sigterm = signal.signal(signal.SIGTERM, signal.default_int_handler)
+    stop = StopRequest()
+    previous = stop.install()
     try:
         sim = SumoSim(out / "sumo", scenario.road.kind, scenario.road.length_m,
                       VehicleType(p.length, p.min_gap, p.a_max, p.v_max),
@@ -93,6 +114,9 @@ def run(scenario: Scenario, out: Path, gui: bool = False, quiet: bool = False) -
         deliveries, colliding = [[] for _ in ids], set()
         truth = sim.truth()
         for k in range(n_steps):
+            if stop.requested:
+                status, error = "interrupted", "interrupted by the user"
+                break
             t = k * run_cfg.step_s
             reports = [Report(vid, k, t, float(truth.x_m[i]), float(truth.v_mps[i]))
                        for i, vid in enumerate(ids)]
@@ -105,6 +129,7 @@ def run(scenario: Scenario, out: Path, gui: bool = False, quiet: bool = False) -
             step_collisions = sim.step(u)
             after = sim.truth()
             recorder.step(_rows(truth, after, replies, ticks), _handed(link, deliveries, t))
+            done += 1
             pairs = {(c.collider, c.victim) for c in step_collisions}
             collisions += [c for c in step_collisions if (c.collider, c.victim) not in colliding]
             colliding = pairs  # SUMO repeats a collision every step while the vehicles overlap
@@ -121,12 +146,13 @@ def run(scenario: Scenario, out: Path, gui: bool = False, quiet: bool = False) -
         status, error = "failed", f"{type(err).__name__}: {err}"
         raise
     finally:
-        signal.signal(signal.SIGTERM, previous_sigterm)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         for part in (transport, sim, recorder):
             if part is not None:
                 part.close()
         wall = time.perf_counter() - t_wall
-        result = {**base, "status": status, "error": error, "steps": k + (status == "ok"),
+        result = {**base, "status": status, "error": error, "steps": done,
                   "wall_time_s": wall, **summary.summarize(out, scenario, collisions, wall)}
         write_json(out / "summary.json", result)
     return result
