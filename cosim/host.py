@@ -11,6 +11,7 @@ import numpy as np
 
 from cosim.messages import Beacon, Reply, Report, Tick
 from vehicles import AutomatonParams, Controller, Sensing, VdtParams
+from vehicles.validation import require
 
 
 @dataclass(frozen=True)
@@ -35,13 +36,10 @@ class BeaconConfig:
     jitter_s: float = 0.0
 
     def __post_init__(self):
-        checks = (("rate_hz", 0 <= self.rate_hz <= 1000, "must be in [0, 1000] Hz"),
-                  ("size_bytes", 0 <= self.size_bytes <= 1300, "must be in [0, 1300] octets"),
-                  ("jitter_s", 0 <= self.jitter_s and (self.rate_hz == 0 or self.jitter_s < 0.5 / self.rate_hz),
-                   "must be >= 0 and below half the beacon period"))
-        for name, ok, allowed in checks:
-            if not ok:
-                raise ValueError(f"{name} = {getattr(self, name)!r} violates {allowed}")
+        require(0 <= self.rate_hz <= 1000, "rate_hz", self.rate_hz, "must be in [0, 1000] Hz")
+        require(0 <= self.size_bytes <= 1300, "size_bytes", self.size_bytes, "must be in [0, 1300] octets")
+        require(0 <= self.jitter_s and (self.rate_hz == 0 or self.jitter_s < 0.5 / self.rate_hz),
+                "jitter_s", self.jitter_s, "must be >= 0 and below half the beacon period")
 
 
 @dataclass(frozen=True)

@@ -51,19 +51,20 @@ def positions_m(n: int, spacing_m: float, topology: str = "line", lane_width_m: 
     raise ValueError(f"topology must be one of {TOPOLOGIES}, not {topology!r}")
 
 
+def _broadcasts(env, net: Network, count: int, payload_bytes: int, interval_s: float):
+    """Node 0 sends ``count`` WSMs, one every ``interval_s`` (a SimPy process)."""
+    for _ in range(count):
+        net.send(0, payload_bytes)
+        yield env.timeout(interval_s)
+
+
 def run_pdr(config: NetworkConfig, distances_m, packets: int, payload_bytes: int, seed: int,
             interval_s: float = 0.1):
     """Frames received by each receiver of a lone sender sending ``packets`` frames."""
     env = simpy.Environment()
     pos = np.c_[np.r_[0.0, np.asarray(distances_m, float)], np.zeros(len(distances_m) + 1)]
     net = Network(env, config, pos, seed=seed, trace=Trace(kinds=[Kind.RX_OK]))
-
-    def sender():
-        for _ in range(packets):
-            net.send(0, payload_bytes)
-            yield env.timeout(interval_s)
-
-    env.process(sender())
+    env.process(_broadcasts(env, net, packets, payload_bytes, interval_s))
     env.run()
     return np.bincount(net.trace.columns()["node"], minlength=len(pos))[1:]
 
@@ -210,13 +211,7 @@ def run_relay(config: NetworkConfig, n: int, spacing_m: float, messages: int, pa
     env = simpy.Environment()
     x = (n - 1 - np.arange(n)) * spacing_m
     net = Network(env, config, np.c_[x, np.zeros(n)], seed=seed)
-
-    def source():
-        for _ in range(messages):
-            net.send(0, payload_bytes)
-            yield env.timeout(interval_s)
-
-    env.process(source())
+    env.process(_broadcasts(env, net, messages, payload_bytes, interval_s))
     env.run()
     c = net.trace.columns()
     from_source = c["source"] == 0

@@ -4,27 +4,17 @@ Defaults and the reason for each are in ``docs/parameters.md``. All values are S
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields
 from typing import Literal
+
+from vehicles.validation import is_number
+from vehicles.validation import require as _require
 
 EMERGENCY_VARIANTS = ("paper", "stopping")
 """``"paper"``: Delta E as printed; ``"stopping"``: the corrected stopping-distance term."""
 
 DELTA_MAX_M = 500.0
 """Largest gap of interest, the upper bound of x1 in Sigma (paper, eq. for Sigma), m."""
-
-
-def _require(ok: bool, field: str, value: object, constraint: str) -> None:
-    if not ok:
-        raise ValueError(f"{field} = {value!r} violates {constraint}")
-
-
-def _finite(name: str, value: object) -> None:
-    _require(
-        isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value),
-        name, value, "must be a finite number",
-    )
 
 
 @dataclass(frozen=True)
@@ -71,7 +61,8 @@ class AutomatonParams:
     def __post_init__(self) -> None:
         for f in fields(self):
             if f.name != "emergency":
-                _finite(f.name, getattr(self, f.name))
+                _require(is_number(getattr(self, f.name)), f.name, getattr(self, f.name),
+                         "must be a finite number")
         _require(self.emergency in EMERGENCY_VARIANTS, "emergency", self.emergency,
                  f"one of {EMERGENCY_VARIANTS}")
         for name in ("a_max", "v_max", "length", "t_d", "alpha1", "alpha2", "alpha4"):

@@ -11,6 +11,8 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple, Sequence
 
+from vehicles.validation import is_number, require
+
 
 @dataclass(frozen=True)
 class VdtParams:
@@ -34,21 +36,16 @@ class VdtParams:
     include_self: bool = False
 
     def __post_init__(self) -> None:
-        checks = (
-            ("enabled", isinstance(self.enabled, bool), "must be true or false"),
-            ("include_self", isinstance(self.include_self, bool), "must be true or false"),
-            ("gamma", _num(self.gamma) and self.gamma >= 0, "gamma >= 0"),
-            ("alpha_t_max", _num(self.alpha_t_max) and self.alpha_t_max >= 1, "alpha_t_max >= 1"),
-            ("alpha_t_0", _num(self.alpha_t_0) and 0 < self.alpha_t_0 <= 1, "0 < alpha_t_0 <= 1"),
-            ("staleness_s", _num(self.staleness_s) and self.staleness_s > 0, "staleness_s > 0"),
-        )
-        for name, ok, constraint in checks:
-            if not ok:
-                raise ValueError(f"{name} = {getattr(self, name)!r} violates {constraint}")
-
-
-def _num(x: object) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+        for name in ("enabled", "include_self"):
+            require(isinstance(getattr(self, name), bool), name, getattr(self, name), "must be true or false")
+        for name, ok, constraint in (
+            ("gamma", lambda v: v >= 0, "gamma >= 0"),
+            ("alpha_t_max", lambda v: v >= 1, "alpha_t_max >= 1"),
+            ("alpha_t_0", lambda v: 0 < v <= 1, "0 < alpha_t_0 <= 1"),
+            ("staleness_s", lambda v: v > 0, "staleness_s > 0"),
+        ):
+            value = getattr(self, name)
+            require(is_number(value) and ok(value), name, value, constraint)
 
 
 def variation_coefficient(speeds: Sequence[float]) -> tuple[float, float]:
