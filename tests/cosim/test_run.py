@@ -5,6 +5,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -86,7 +87,9 @@ def test_killing_an_agent_fails_the_run_naming_the_vehicle(tmp_path):
     time.sleep(1.0)  # let it run a few steps
     pids = _agents_of(out)
     assert len(pids) == 5, "agents did not start"
-    victim = subprocess.run(["ps", "-o", "args=", "-p", str(pids[2])], capture_output=True, text=True).stdout
+    assert proc.poll() is None, f"the run ended before the kill: {proc.communicate()}"
+    argv = (Path("/proc") / str(pids[2]) / "cmdline").read_bytes().split(b"\0")
+    agent = argv[argv.index(b"--agent") + 1].decode()  # a0..a4 host v1..v5 in the paper scenario
     killed_at = time.time()
     os.kill(pids[2], signal.SIGKILL)
     _, err = proc.communicate(timeout=60)
@@ -95,9 +98,7 @@ def test_killing_an_agent_fails_the_run_naming_the_vehicle(tmp_path):
     assert elapsed < 15.0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "failed" and "lost the controller of vehicle" in summary["error"]
-    agent = victim.split("--agent")[1].split()[0]
-    hosted = [v for v in ("v1", "v2", "v3", "v4", "v5") if v in summary["error"]]
-    assert hosted and "run failed" in err, (agent, summary["error"])
+    assert f"v{int(agent[1:]) + 1}" in summary["error"] and "run failed" in err, (agent, summary["error"])
     assert pq.read_table(out / "vehicles.parquet").num_rows > 0  # what was produced is kept
     assert not _agents_of(out), "agents left behind"
 
