@@ -41,6 +41,17 @@ def _length_m(run_dir: Path) -> float:
         return float(tomllib.load(f)["automaton"]["length"])
 
 
+def _mode_runs(t_s: np.ndarray, mode: np.ndarray):
+    """(mode, starts s, widths s) of the maximal runs of one mode; a step lasts until the next row."""
+    step = float(np.median(np.diff(t_s))) if len(t_s) > 1 else 0.1
+    ends = np.append(t_s[1:], t_s[-1] + step) if len(t_s) else t_s
+    change = np.flatnonzero(np.diff(mode)) + 1
+    first, last = np.append(0, change), np.append(change, len(mode)) - 1
+    for m in np.unique(mode):
+        pick = mode[first] == m
+        yield int(m), t_s[first[pick]], ends[last[pick]] - t_s[first[pick]]
+
+
 def plot_run(run_dir: Path) -> list[Path]:
     """Write gaps, speeds, accelerations, alpha_T against its oracle, the mode timeline and the
     (x2, x1) phase portraits of a results folder; returns the PNG paths."""
@@ -73,9 +84,9 @@ def plot_run(run_dir: Path) -> list[Path]:
 
     fig, ax = plt.subplots(figsize=(9, 0.4 * len(vehicles) + 1.5), dpi=110)
     for row, (vid, r) in enumerate(vehicles.items()):
-        step = float(np.median(np.diff(r["t_s"]))) if len(r["t_s"]) > 1 else 0.1
-        colours = [MODE_COLOURS[m - 1] for m in r["mode"].astype(int)]
-        ax.bar(r["t_s"], 0.8, width=step, bottom=row - 0.4, color=colours, align="edge", linewidth=0)
+        for mode, start_s, width_s in _mode_runs(r["t_s"], r["mode"].astype(int)):
+            ax.broken_barh(list(zip(start_s, width_s)), (row - 0.4, 0.8), color=MODE_COLOURS[mode - 1],
+                           linewidth=0)
     ax.set_yticks(range(len(vehicles)), list(vehicles))
     ax.invert_yaxis()
     ax.set(xlabel="t [s]", title="Mode timeline (q1 blue, q2 green, q3 yellow, q4 cyan, q5 red, q6 grey)")
