@@ -6,12 +6,16 @@ import argparse
 import sys
 import time
 from dataclasses import replace
+from importlib.metadata import entry_points
 from pathlib import Path
 
 from cosim import netexp
 from vehicles import AutomatonParams
 
 EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 2, 1, 130
+COMMAND_PLUGINS = "cosim.commands"
+"""Entry-point group of packages that add subcommands: each entry is a ``register(subparsers)``
+that adds its parsers with a ``func`` default, as ``cosim.netexp.register`` does."""
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -25,7 +29,7 @@ def _run(args: argparse.Namespace) -> int:
 
     out = args.out or Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     summary = run(scenario, out, gui=args.gui, quiet=args.quiet)
-    if summary["status"] == "ok":
+    if summary["status"] == "ok" and not args.no_plots:
         from cosim.plots.run import plot_run
 
         plot_run(out)
@@ -78,6 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="override a scenario value (repeatable), e.g. --set vdt.enabled=false")
     run.add_argument("--quiet", action="store_true", help="no progress bar or summary line")
     run.add_argument("--gui", action="store_true", help="run in sumo-gui (needs a display)")
+    run.add_argument("--no-plots", action="store_true", help="skip plots/*.png (draw them later: cosim plot DIR)")
     run.set_defaults(func=_run)
 
     scen = sub.add_parser("scenarios", help="list the built-in scenarios")
@@ -94,6 +99,11 @@ def build_parser() -> argparse.ArgumentParser:
     plot.set_defaults(func=_plot)
 
     netexp.register(sub)
+    for plugin in entry_points(group=COMMAND_PLUGINS):  # e.g. experiments' sweep and study
+        try:
+            plugin.load()(sub)
+        except (ImportError, AttributeError) as err:  # a broken plugin must not take `cosim run` down
+            print(f"cosim: warning: commands of {plugin.value} not loaded: {err}", file=sys.stderr)
     return parser
 
 

@@ -7,7 +7,6 @@ their beacons to the network model and run it to t_{k+1}; apply the commands in 
 from __future__ import annotations
 
 import signal
-import sys
 import threading
 import time
 import uuid
@@ -17,33 +16,13 @@ import numpy as np
 
 from cosim import summary
 from cosim.messages import Report, Sense, Tick
+from cosim.progress import Progress
 from cosim.recorder import Recorder, write_json
 from cosim.scenario import Scenario, to_toml
 from cosim.sumo import SumoSim, VehicleStart, VehicleType
 from cosim.transport import AgentLost, InprocTransport, ZenohTransport, group_vehicles
 from cosim.v2x import V2xLink
 from netmodel.wsmp import SERIAL_MODULUS
-
-
-class Progress:
-    """A one-line progress bar with an ETA on stderr (only on a terminal)."""
-
-    def __init__(self, total: int, enabled: bool) -> None:
-        self.total, self.enabled = total, enabled and sys.stderr.isatty()
-        self.t0, self._last = time.perf_counter(), 0.0
-
-    def update(self, done: int) -> None:
-        now = time.perf_counter()
-        if not self.enabled or (now - self._last < 0.2 and done < self.total):
-            return
-        self._last = now
-        frac = done / self.total
-        eta = (now - self.t0) * (1 - frac) / frac if frac > 0 else float("nan")
-        bar = "#" * int(30 * frac)
-        sys.stderr.write(f"\r[{bar:<30}] {100 * frac:5.1f} %  ETA {eta:5.1f} s ")
-        if done >= self.total:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
 
 
 class StopRequest:
@@ -98,7 +77,7 @@ def run(scenario: Scenario, out: Path, gui: bool = False, quiet: bool = False) -
     n_steps = int(round(run_cfg.duration_s / run_cfg.step_s))
     status, error, collisions, done = "ok", None, [], 0
     t_wall = time.perf_counter()
-    sim = transport = recorder = None
+    sim = transport = recorder = link = None
     stop = StopRequest()
     previous = stop.install()
     try:
@@ -153,7 +132,8 @@ def run(scenario: Scenario, out: Path, gui: bool = False, quiet: bool = False) -
                 part.close()
         wall = time.perf_counter() - t_wall
         result = {**base, "status": status, "error": error, "steps": done,
-                  "wall_time_s": wall, **summary.summarize(out, scenario, collisions, wall)}
+                  "wall_time_s": wall, **summary.summarize(out, scenario, collisions, wall,
+                                                           link.busy_ratio() if link is not None else None)}
         write_json(out / "summary.json", result)
     return result
 

@@ -177,7 +177,9 @@ def _equilibrium_gap_m(p: AutomatonParams, v_mps: float) -> float:
 
 
 VEHICLE_KEYS = ("id", "v_mps", "x_m", "gap_m", "equilibrium", "speed_schedule")
-PLATOON_KEYS = ("n", "x_m", "v_mps", "gap_m", "equilibrium", "leader_schedule", "id_prefix")
+PLATOON_KEYS = ("n", "x_m", "v_mps", "gap_m", "spacing_m", "equilibrium", "leader_schedule", "id_prefix")
+"""``[platoon]``: n vehicles behind a leader at x_m, each follower at gap_m (bumper to bumper),
+at spacing_m (front to front) or in the middle of its equilibrium band (the default)."""
 
 
 def _vehicles(table: dict, p: AutomatonParams) -> tuple[VehicleConfig, ...]:
@@ -196,9 +198,16 @@ def _vehicles(table: dict, p: AutomatonParams) -> tuple[VehicleConfig, ...]:
         listed[0]["x_m"] = platoon.get("x_m", 0.0)
         if "leader_schedule" in platoon:
             listed[0]["speed_schedule"] = platoon["leader_schedule"]
+        placed = [k for k in ("gap_m", "spacing_m", "equilibrium") if k in platoon]
+        _check(len(placed) <= 1, "platoon", placed, "give at most one of gap_m, spacing_m, equilibrium")
         for v in listed[1:]:
             if "gap_m" in platoon:
                 v["gap_m"] = platoon["gap_m"]
+            elif "spacing_m" in platoon:
+                spacing = _convert("platoon.spacing_m", platoon["spacing_m"], float)
+                _check(spacing >= p.length, "platoon.spacing_m", spacing,
+                       f"must be >= the vehicle length {p.length:g} m (front to front)")
+                v["gap_m"] = spacing - p.length
             else:
                 v["equilibrium"] = platoon.get("equilibrium", True)
     _check(isinstance(listed, list) and len(listed) >= 1, "vehicles", listed,
@@ -316,19 +325,29 @@ def parse_override(text: str) -> tuple[list[str], object]:
     return path, value
 
 
-def apply_overrides(table: dict, overrides: list[str]) -> dict:
-    """A copy of ``table`` with each ``table.key=value`` set (tables created as needed)."""
+def set_values(table: dict, values: dict[str, object], origin: str = "") -> dict:
+    """A copy of ``table`` with each dotted key (``"table.key"``) set to its value (tables
+    created as needed); ``origin`` prefixes errors."""
     import copy
 
     out = copy.deepcopy(table)
-    for text in overrides:
-        path, value = parse_override(text)
+    for dotted, value in values.items():
+        path = dotted.split(".")
         node = out
         for part in path[:-1]:
             node = node.setdefault(part, {})
             if not isinstance(node, dict):
-                raise ScenarioError(f"--set {text!r}: {part} is not a table")
+                raise ScenarioError(f"{origin}{dotted} = {value!r}: {part} is not a table")
         node[path[-1]] = value
+    return out
+
+
+def apply_overrides(table: dict, overrides: list[str]) -> dict:
+    """A copy of ``table`` with each ``table.key=value`` set (tables created as needed)."""
+    out = table
+    for text in overrides:
+        path, value = parse_override(text)
+        out = set_values(out, {".".join(path): value}, origin=f"--set {text!r}: ")
     return out
 
 

@@ -24,11 +24,25 @@ def reacceleration_s(t, u, v, after_s: float) -> float:
     return float("nan")
 
 
+def min_ttc_s(gap_m: np.ndarray, rel_speed_mps: np.ndarray) -> float | None:
+    """Least time to collision gap / closing speed over the samples that close in (x2 < 0), s
+    (0 once the gap is gone); None if the vehicle never closes in on the one ahead."""
+    closing = np.isfinite(gap_m) & (rel_speed_mps < 0)
+    ttc = np.maximum(gap_m[closing], 0.0) / -rel_speed_mps[closing]
+    return float(ttc.min()) if closing.any() else None
+
+
+def _max_or_none(x: np.ndarray) -> float | None:
+    x = x[np.isfinite(x)]
+    return float(x.max()) if x.size else None
+
+
 def _vehicle(rows: dict, step_s: float) -> dict:
     t, u, a = rows["t_s"], rows["u_mps2"], rows["a_mps2"]
     braking = np.flatnonzero(u < BRAKE_MPS2)
     gap = rows["gap_m"][np.isfinite(rows["gap_m"])]
     err = rows["alpha_t"] - rows["alpha_t_oracle"]
+    age = rows["knowledge_age_s"][np.isfinite(rows["knowledge_age_s"])]
     modes = np.bincount(rows["mode"].astype(int), minlength=7)[1:] * step_s
     first = float(t[braking[0]]) if braking.size else None
     reaccel = reacceleration_s(t, u, rows["v_mps"], first) if first is not None else float("nan")
@@ -39,11 +53,30 @@ def _vehicle(rows: dict, step_s: float) -> dict:
         "max_decel_mps2": float(max(0.0, -a.min())) if a.size else 0.0,
         "time_in_mode_s": {f"q{i + 1}": float(m) for i, m in enumerate(modes)},
         "alpha_t_rmse_vs_oracle": float(np.sqrt(np.mean(err**2))) if err.size else None,
+        "alpha_t_max_error_vs_oracle": float(np.abs(err).max()) if err.size else None,
+        "knowledge_age_mean_s": float(age.mean()) if age.size else None,
+        "knowledge_age_max_s": float(age.max()) if age.size else None,
+        "min_ttc_s": min_ttc_s(rows["gap_m"], rows["rel_speed_mps"]),
+        "max_jerk_mps3": _max_or_none(np.abs(np.diff(a)) / step_s),
     }
 
 
+def _leader_to_tail(kind, source, node, delay_s, hops, n_vehicles: int) -> dict:
+    """What the leader's WSMs (source 0) did at the last vehicle (node n-1): the share delivered,
+    hops and delay (ms) over the deliveries."""
+    generated = int(((kind == "generated") & (source == 0)).sum())
+    ok = (kind == "delivered") & (source == 0) & (node == n_vehicles - 1)
+    d_ms, h = delay_s[ok] * 1e3, hops[ok]
+    return {"delivered_ratio": int(ok.sum()) / generated if generated and n_vehicles > 1 else None,
+            "hops_min": int(h.min()) if h.size else None, "hops_max": int(h.max()) if h.size else None,
+            "hops_mean": float(h.mean()) if h.size else None,
+            "delay_ms": {q: (float(np.percentile(d_ms, p)) if d_ms.size else None)
+                         for q, p in (("p50", 50), ("p95", 95), ("max", 100))}}
+
+
 def _network(path: Path, n_vehicles: int) -> dict:
-    m = pq.read_table(path, columns=["kind", "delay_s"]).to_pydict() if path.exists() else {"kind": [], "delay_s": []}
+    names = ["kind", "delay_s", "source", "node", "hops"]
+    m = pq.read_table(path, columns=names).to_pydict() if path.exists() else {k: [] for k in names}
     kind = np.array(m["kind"], dtype=object)
     delay = np.array(m["delay_s"], dtype=float)
     count = lambda k: int((kind == k).sum())  # noqa: E731
@@ -58,11 +91,14 @@ def _network(path: Path, n_vehicles: int) -> dict:
         "budget_violations": count("budget_dropped"), "duplicates_suppressed": count("duplicate_dropped"),
         "stale_dropped": count("stale_dropped"), "lost_impairment": count("lost"),
         "forwarded": count("forwarded"), "transmissions": count("tx_start"),
+        "leader_to_tail": _leader_to_tail(kind, np.array(m["source"]), np.array(m["node"]), delay,
+                                          np.array(m["hops"]), n_vehicles),
     }
 
 
-def summarize(out: Path, scenario, collisions: list, wall_s: float) -> dict:
-    """The metrics of the tables written to ``out`` so far (a failed run summarises its part)."""
+def summarize(out: Path, scenario, collisions: list, wall_s: float, busy_ratio=None) -> dict:
+    """The metrics of the tables written to ``out`` so far (a failed run summarises its part);
+    ``busy_ratio``: per-vehicle channel busy ratios, if the network ran."""
     path = out / "vehicles.parquet"
     table = pq.read_table(path).to_pydict() if path.exists() else None
     step = scenario.run.step_s
@@ -82,5 +118,8 @@ def summarize(out: Path, scenario, collisions: list, wall_s: float) -> dict:
                              for c in collisions],
         "min_gap_m": min_gap, "simulated_s": simulated,
         "real_time_factor": simulated / wall_s if wall_s > 0 else None,
-        "vehicles": per_vehicle, "network": _network(out / "messages.parquet", len(scenario.vehicles)),
+        "vehicles": per_vehicle, "network": {
+            **_network(out / "messages.parquet", len(scenario.vehicles)),
+            "busy_ratio_mean": float(np.mean(busy_ratio)) if busy_ratio is not None and len(busy_ratio) else None,
+            "busy_ratio_max": float(np.max(busy_ratio)) if busy_ratio is not None and len(busy_ratio) else None},
     }

@@ -52,3 +52,7 @@ class V2xLink:
         self.env.run(until=t_s + step_s)
         inbox, self._inbox = self._inbox, [[] for _ in self.ids]
         return inbox
+
+    def busy_ratio(self) -> np.ndarray:
+        """Per-vehicle share of the time so far that the channel was busy (RX, CCA or own TX)."""
+        return np.asarray(self.net.busy_ratio()[1])

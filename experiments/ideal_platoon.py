@@ -141,6 +141,16 @@ def speed_swings(v: np.ndarray, dv: float = OSC_DV) -> np.ndarray:
     return np.asarray(swings)
 
 
+def oscillations(v: np.ndarray, step_s: float) -> tuple[int, float, float]:
+    """Speed oscillations of one vehicle: (number of reversals of its speed averaged over
+    OSC_SMOOTH_S, sum and largest amplitude (m/s) of its swings other than the two largest, which
+    a slow-down and speed-up of the leader impose)."""
+    win = max(int(round(OSC_SMOOTH_S / step_s)), 1)
+    sw = speed_swings(np.convolve(v, np.ones(win) / win, mode="valid"))
+    small = np.sort(sw)[:-2] if sw.size > 2 else np.zeros(0)
+    return max(sw.size - 1, 0), float(small.sum()), float(small.max()) if small.size else 0.0
+
+
 def _sign_changes(u: np.ndarray) -> int:
     sig = np.sign(u[np.abs(u) > BRAKE_THRESHOLD])
     return int(np.count_nonzero(sig[1:] != sig[:-1]))
@@ -182,17 +192,12 @@ def metrics(result: dict[str, np.ndarray]) -> dict[str, float]:
     out = {"first_brake_s": first_brake, "reaccel_s": reaccel,
            "reaccel_final_s": float(t[climb[0]]) if brake.size and climb.size else math.nan}
     osc_n, osc_amp = 0, 0.0
-    win = max(int(round(OSC_SMOOTH_S / step_s)), 1)
-    kernel = np.ones(win) / win
     for i in range(1, N_VEHICLES):
-        sw = speed_swings(np.convolve(v[:, i], kernel, mode="valid"))
-        small = np.sort(sw)[:-2] if sw.size > 2 else np.zeros(0)
-        osc_n += max(sw.size - 1, 0)
-        osc_amp += float(small.sum())
+        n, amp, biggest = oscillations(v[:, i], step_s)
+        osc_n += n
+        osc_amp += amp
         if i == 4:
-            out["osc5"] = float(max(sw.size - 1, 0))
-            out["osc5_amp"] = float(small.sum())
-            out["osc5_max"] = float(small.max()) if small.size else 0.0
+            out["osc5"], out["osc5_amp"], out["osc5_max"] = float(n), amp, biggest
     out["osc_all"] = float(osc_n)
     ch = [_sign_changes(u[:-1, i]) for i in range(1, N_VEHICLES)]
     out["chatter5"], out["chatter_all"] = float(ch[-1]), float(sum(ch))

@@ -1,0 +1,74 @@
+"""``cosim sweep`` and ``cosim study``, added to the ``cosim`` command through the
+``cosim.commands`` entry point (cosim itself never imports experiments)."""
+from __future__ import annotations
+
+import argparse
+import signal
+from pathlib import Path
+
+from experiments.studies import STUDIES, study
+
+
+def _interrupt_on_sigterm() -> None:
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, handler)
+
+
+def _report(rows: list[dict], out: Path) -> int:
+    failed = [r for r in rows if r["status"] != "ok"]
+    print(f"{len(rows)} runs, {len(rows) - len(failed)} ok, {len(failed)} failed: {out / 'runs.parquet'}")
+    for r in failed[:5]:
+        print(f"  {r['run_id']}: {r['status']}: {r['error']}")
+    return 1 if failed else 0
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    from experiments.grid import load_spec, tasks
+    from experiments.sweep import run_sweep
+
+    spec = load_spec(args.spec)
+    all_tasks = tasks(spec)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "spec.toml").write_bytes(Path(args.spec).read_bytes())
+    _interrupt_on_sigterm()
+    rows = run_sweep(all_tasks, args.out, workers=args.workers, scheduler=args.scheduler, quiet=args.quiet)
+    return _report(rows, args.out)
+
+
+def _study(args: argparse.Namespace) -> int:
+    _interrupt_on_sigterm()
+    report = study(args.name).run(args.out, quick=args.quick, workers=args.workers, scheduler=args.scheduler,
+                       quiet=args.quiet)
+    print(f"wrote {report}")
+    return 0
+
+
+def _workers(text: str) -> int:
+    n = int(text)
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"--workers {text}: must be >= 1")
+    return n
+
+
+def _add_execution(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--workers", type=_workers, help="parallel runs on this machine (default: all cores)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on this Dask scheduler instead")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def register(sub) -> None:
+    """Add ``sweep`` and ``study`` to the ``cosim`` subparsers ``sub``."""
+    sweep = sub.add_parser("sweep", help="run a grid of scenario overrides x seeds into DIR/runs.parquet")
+    sweep.add_argument("spec", help="sweep spec (TOML: scenario, seeds, [set], [grid])")
+    sweep.add_argument("--out", type=Path, required=True, help="sweep folder (rerun it to resume)")
+    _add_execution(sweep)
+    sweep.set_defaults(func=_sweep)
+
+    studies = sub.add_parser("study", help="run a study and write its report: " + ", ".join(STUDIES))
+    studies.add_argument("name", choices=list(STUDIES))
+    studies.add_argument("--out", type=Path, required=True, help="study folder (rerun it to resume)")
+    studies.add_argument("--quick", action="store_true", help="a small grid of the same study (minutes)")
+    _add_execution(studies)
+    studies.set_defaults(func=_study)

@@ -1,0 +1,161 @@
+"""Sweep specifications: a scenario, seeds, fixed overrides and a grid of dotted scenario keys,
+expanded into one resolved, validated scenario per run, named by the hash of its config.
+
+A spec (TOML)::
+
+    scenario = "paper"              # a built-in name, or a scenario file (relative to the spec)
+    seeds = [1, 2, 3]               # or {start = 1, stop = 10} (inclusive)
+    [set]                           # fixed overrides, the keys of ``cosim run --set``
+    "run.duration_s" = 60
+    [grid]                          # every combination of these, times every seed
+    "vdt.enabled" = [true, false]
+    "network.impairment.delay_s" = {start = 0.0, stop = 0.2, step = 0.05}   # or num = 5
+
+Runs use ``transport.kind = "inproc"`` unless the spec sets it.
+"""
+from __future__ import annotations
+
+import hashlib
+import itertools
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from cosim import scenario as sc
+
+SPEC_KEYS = ("name", "scenario", "seeds", "set", "grid")
+
+
+class SpecError(ValueError):
+    """An invalid sweep specification (the message names the key, the value and what is allowed)."""
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """What to run: ``scenario`` (name or path), ``seeds``, ``fixed`` and ``grid`` overrides keyed
+    by dotted scenario keys (grid values are the lists to combine)."""
+    scenario: str
+    seeds: tuple[int, ...] = (1,)
+    fixed: dict = field(default_factory=dict)
+    grid: dict = field(default_factory=dict)
+    name: str = "sweep"
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """One run of the spec named ``sweep``: ``params`` are the spec's fixed and grid values of this
+    run (dotted keys), ``config`` the resolved scenario as TOML, ``run_id`` the first 16 hex digits
+    of its SHA-256."""
+    run_id: str
+    seed: int
+    params: dict
+    config: str
+    sweep: str = "sweep"
+
+
+def _values(key: str, value) -> list:
+    """A grid entry: a non-empty list, or a range table {start, stop, step|num} (stop inclusive)."""
+    if isinstance(value, list):
+        if not value:
+            raise SpecError(f"grid.{key} = []: needs at least one value")
+        return value
+    if not isinstance(value, dict):
+        raise SpecError(f"grid.{key} = {value!r}: expected a list or a range table {{start, stop, step|num}}")
+    unknown = sorted(set(value) - {"start", "stop", "step", "num"})
+    if unknown or not {"start", "stop"} <= set(value) or ("step" in value) == ("num" in value):
+        raise SpecError(f"grid.{key} = {value!r}: a range needs start, stop and one of step or num")
+    start, stop = value["start"], value["stop"]
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (start, stop)):
+        raise SpecError(f"grid.{key}: start and stop must be numbers, got {start!r}, {stop!r}")
+    if "num" in value:
+        num = value["num"]
+        if not isinstance(num, int) or isinstance(num, bool) or num < 1:
+            raise SpecError(f"grid.{key}.num = {num!r}: must be an integer >= 1")
+        return [start + (stop - start) * i / (num - 1) for i in range(num)] if num > 1 else [start]
+    step = value["step"]
+    if not isinstance(step, (int, float)) or isinstance(step, bool) or step <= 0 or stop < start:
+        raise SpecError(f"grid.{key}: step = {step!r} must be > 0 with stop >= start")
+    count = int(math.floor((stop - start) / step + 1e-9)) + 1
+    ints = all(isinstance(v, int) for v in (start, stop, step))
+    return [start + i * step if ints else round(start + i * step, 12) for i in range(count)]
+
+
+def _seeds(value) -> tuple[int, ...]:
+    if isinstance(value, dict):
+        value = _values("seeds", {**value, "step": value.get("step", 1)} if "num" not in value else value)
+    ok = isinstance(value, list) and value and all(isinstance(s, int) and not isinstance(s, bool) for s in value)
+    if not ok:
+        raise SpecError(f"seeds = {value!r}: expected a non-empty list of integers or {{start, stop}}")
+    if len(set(value)) != len(value):
+        raise SpecError(f"seeds = {value!r}: seeds must be distinct")
+    return tuple(value)
+
+
+def _dotted_table(section: str, value) -> dict:
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise SpecError(f"{section} = {value!r}: expected a table of \"dotted.key\" = value")
+    for key in value:
+        if not all(key.split(".")):
+            raise SpecError(f"{section}.{key!r}: expected a dotted scenario key such as \"run.duration_s\"")
+    return dict(value)
+
+
+def spec_from_table(table: dict, base_dir: Path = Path(".")) -> SweepSpec:
+    """Validate a parsed spec; a scenario path is taken relative to ``base_dir``."""
+    unknown = sorted(set(table) - set(SPEC_KEYS))
+    if unknown:
+        raise SpecError(f"{unknown[0]}: unknown key; allowed: {', '.join(SPEC_KEYS)}")
+    scenario = table.get("scenario", "paper")
+    if not isinstance(scenario, str) or not scenario:
+        raise SpecError(f"scenario = {scenario!r}: expected a built-in name or a scenario file")
+    if Path(scenario).suffix and not Path(scenario).is_absolute():
+        scenario = str(base_dir / scenario)
+    grid = _dotted_table("grid", table.get("grid"))
+    fixed = _dotted_table("set", table.get("set"))
+    both = sorted(set(grid) & set(fixed))
+    if both:
+        raise SpecError(f"grid.{both[0]}: also in [set]; a key is either fixed or swept")
+    if "run.seed" in grid or "run.seed" in fixed:
+        raise SpecError("run.seed: give seeds = [...] instead")
+    name = table.get("name", "sweep")
+    if not isinstance(name, str):
+        raise SpecError(f"name = {name!r}: expected a string")
+    return SweepSpec(scenario, _seeds(table.get("seeds", [1])), fixed,
+                     {k: _values(k, v) for k, v in grid.items()}, name)
+
+
+def load_spec(path: str | Path) -> SweepSpec:
+    """Read and validate a spec file."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            table = tomllib.load(f)
+    except FileNotFoundError:
+        raise SpecError(f"sweep spec {str(path)!r}: file not found") from None
+    except tomllib.TOMLDecodeError as err:
+        raise SpecError(f"{path}: not valid TOML: {err}") from None
+    return spec_from_table(table, path.parent)
+
+
+def tasks(spec: SweepSpec) -> list[RunTask]:
+    """Every grid point times every seed, resolved and validated before anything runs; a point
+    that makes the scenario invalid is an error naming the point."""
+    base, name = sc.read_table(spec.scenario)
+    keys = list(spec.grid)
+    out = []
+    for combo in itertools.product(*(spec.grid[k] for k in keys)):
+        point = dict(zip(keys, combo))
+        for seed in spec.seeds:
+            params = {**spec.fixed, **point}
+            values = {"transport.kind": "inproc", **params, "run.seed": seed}
+            try:
+                scenario = sc.from_table(sc.set_values(base, values), name)
+            except ValueError as err:
+                where = ", ".join(f"{k} = {v!r}" for k, v in point.items()) or "the fixed settings"
+                raise SpecError(f"grid point {where}: {err}") from None
+            config = sc.to_toml(scenario.table)
+            out.append(RunTask(hashlib.sha256(config.encode()).hexdigest()[:16], seed, params, config, spec.name))
+    return out
