@@ -25,6 +25,7 @@ from cosim.progress import Progress
 from experiments.grid import RunTask
 
 SKIPPED_SUMMARY_KEYS = ("status", "error", "seed", "collision_events")
+INTERRUPTED_EXITS = (130, -signal.SIGINT)
 
 
 def run_folder(out: Path, task: RunTask) -> Path:
@@ -59,8 +60,8 @@ def execute(task: RunTask, out: str, started=None) -> dict:
     _, err = proc.communicate()
     try:
         summary = json.loads((folder / "summary.json").read_text())
-    except (FileNotFoundError, json.JSONDecodeError):
-        summary = {"status": "failed"}
+    except (FileNotFoundError, json.JSONDecodeError):  # stopped before the run began
+        summary = {"status": "interrupted" if proc.returncode in INTERRUPTED_EXITS else "failed"}
     if summary.get("status") == "running":  # killed before it could finish its summary
         summary["status"] = "failed"
     if summary["status"] != "ok" and not summary.get("error"):
