@@ -1,0 +1,112 @@
+"""``cosim study relay_topology``: how far the leader's state travels along a spread-out platoon.
+
+The ``relay_line`` scenario (every vehicle beaconing at 10 Hz) over spacing x radio x forwarding
+policy x number of vehicles; the radio is the disk model at several ranges (``disk``) or a
+physical model (``physical``). Per run, of the leader's WSMs at the last vehicle: delivery
+ratio, hops, end-to-end delay percentiles; and duplicates suppressed, budget violations and the
+channel busy ratio. The paper's worst case, 5 vehicles 500 m apart with a 750 m range, is in the
+quick grid too.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from experiments.grid import SweepSpec
+from experiments.studies.common import fmt, mean_ci, md_table, ok, run_specs, save, values, write_report
+
+SPACING, RANGE, POLICY, N = "platoon.spacing_m", "network.propagation.range_m", "network.relay.policy", "platoon.n"
+MODEL = "network.propagation.model"
+TAIL = "network.leader_to_tail"
+WORST_CASE = {SPACING: 500.0, RANGE: 750.0, N: 5}
+WORST_CASE_LIMIT_MS = 80.0
+"""The paper: the leader's state reaches vehicle 5 in 4 hops within 80 ms."""
+
+
+def specs(quick: bool) -> list[SweepSpec]:
+    fixed = {"run.duration_s": 10.0}
+    policies = ["none", "flooding", "distance"]
+    if quick:
+        return [SweepSpec("relay_line", (1,), {**fixed, MODEL: "disk", N: 5},
+                          {SPACING: [100.0, 500.0], RANGE: [750.0], POLICY: policies}, name="disk"),
+                SweepSpec("relay_line", (1,), {**fixed, N: 5, POLICY: "distance"},
+                          {SPACING: [100.0, 500.0], MODEL: ["two-ray-interference"]}, name="physical")]
+    return [SweepSpec("relay_line", (1, 2), {**fixed, MODEL: "disk"},
+                      {SPACING: [100.0, 300.0, 500.0, 700.0], RANGE: [300.0, 750.0, 1500.0], POLICY: policies,
+                       N: [5, 10]}, name="disk"),
+            SweepSpec("relay_line", (1, 2), fixed,
+                      {SPACING: [100.0, 300.0, 500.0, 700.0], MODEL: ["two-ray-interference", "log-distance"],
+                       POLICY: policies, N: [5, 10]}, name="physical")]
+
+
+COLUMNS = {  # column -> (label, digits)
+    f"{TAIL}.delivered_ratio": ("leader→last delivered", 3),
+    f"{TAIL}.hops_max": ("hops (max)", 0),
+    f"{TAIL}.delay_ms.p50": ("delay p50 [ms]", 1),
+    f"{TAIL}.delay_ms.p95": ("delay p95 [ms]", 1),
+    f"{TAIL}.delay_ms.max": ("delay max [ms]", 1),
+    "network.duplicates_suppressed": ("duplicates suppressed", 0),
+    "network.budget_violations": ("budget violations", 0),
+    "network.busy_ratio_mean": ("busy ratio", 4),
+}
+
+
+def _radio(r: dict) -> str:
+    return f"disk {r[RANGE]:g} m" if r[MODEL] == "disk" else r[MODEL]
+
+
+def _figure(out: Path, rows: list[dict]) -> str:
+    import matplotlib.pyplot as plt
+
+    shown = (f"{TAIL}.delivered_ratio", f"{TAIL}.hops_max", f"{TAIL}.delay_ms.p95")
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4.8), dpi=110)
+    curves = sorted({(_radio(r), r[POLICY], r[N]) for r in rows})
+    for radio, policy, n in curves:
+        sel = [r for r in rows if (_radio(r), r[POLICY], r[N]) == (radio, policy, n)]
+        xs = sorted({r[SPACING] for r in sel})
+        for ax, column in zip(axes, shown):
+            m = [mean_ci(values([r for r in sel if r[SPACING] == x], column))[0] for x in xs]
+            ax.plot(xs, m, marker="o", ls={"none": ":", "flooding": "-", "distance": "--"}[policy],
+                    label=f"{radio}, {policy}, n={n}")
+    for ax, column in zip(axes, shown):
+        ax.set(xlabel="spacing (front to front) [m]", ylabel=COLUMNS[column][0])
+        ax.grid(alpha=0.3)
+    axes[2].axhline(WORST_CASE_LIMIT_MS, color="k", lw=0.8, ls=":")
+    axes[0].legend(fontsize=6, ncol=2)
+    return save(fig, out, "relay")
+
+
+def run(out: Path, quick: bool = False, workers: int | None = None, scheduler: str | None = None,
+        quiet: bool = False) -> Path:
+    out = Path(out)
+    rows = run_specs(out, specs(quick), workers, scheduler, quiet)
+    good = ok(rows)
+    for r in good:
+        r.setdefault(RANGE, None)
+    keys = sorted({(r["sweep"], r[N], r[SPACING], _radio(r), r[POLICY]) for r in good})
+    body = []
+    for sweep, n, spacing, radio, policy in keys:
+        sel = [r for r in good if (r["sweep"], r[N], r[SPACING], _radio(r), r[POLICY]) == (sweep, n, spacing, radio, policy)]
+        body.append([n, f"{spacing:g}", radio, policy, len(sel)] +
+                    [fmt(*mean_ci(values(sel, c)), digits=d) for c, (_, d) in COLUMNS.items()])
+    worst = [r for r in good if r["sweep"] == "disk" and all(r.get(k) == v for k, v in WORST_CASE.items())
+             and r[POLICY] != "none"]
+    lines = []
+    for r in worst:
+        hops, p95, top = r[f"{TAIL}.hops_max"], r[f"{TAIL}.delay_ms.p95"], r[f"{TAIL}.delay_ms.max"]
+        holds = hops == 4 and top is not None and top < WORST_CASE_LIMIT_MS
+        lines.append(f"- {r[POLICY]} (seed {r['seed']}): {r[f'{TAIL}.delivered_ratio']:.3f} of the leader's WSMs reach"
+                     f" vehicle 5 in {r[f'{TAIL}.hops_min']}–{hops} hops, delay p95 {p95:.1f} ms, max {top:.1f} ms: "
+                     + ("**holds** (4 hops, < 80 ms)" if holds else "**does not hold**"))
+    no_relay = [r for r in good if r["sweep"] == "disk" and all(r.get(k) == v for k, v in WORST_CASE.items())
+                and r[POLICY] == "none"]
+    lines += [f"- without relays: {r[f'{TAIL}.delivered_ratio']:.3f} delivered" for r in no_relay]
+    sections = [
+        "## The paper's worst case: 5 vehicles 500 m apart, 750 m disk range\n\n" + "\n".join(lines),
+        "## All runs (of the leader's WSMs at the last vehicle)\n\n" + md_table(
+            ["n", "spacing [m]", "radio", "policy", "runs"] + [label for label, _ in COLUMNS.values()], body)
+        + "\n\nMean ± 95 % CI over seeds; every vehicle beacons 300 B at 10 Hz for 10 s.",
+        "## Figures\n\n" + (f"![relay.png]({_figure(out, good)})" if good else ""),
+    ]
+    return write_report(out, "Relay topology", sections, rows)
