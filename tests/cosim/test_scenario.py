@@ -8,7 +8,7 @@ from cosim import scenario as sc
 
 
 def test_builtins_load_and_round_trip_through_config_toml():
-    assert sc.builtin_names() == ["long_road", "paper", "relay_line"]
+    assert sc.builtin_names() == ["emergency_stop", "long_road", "paper", "relay_line"]
     for name in sc.builtin_names():
         s = sc.load(name)
         again = sc.from_table(tomllib.loads(sc.to_toml(s.table)), name)
@@ -75,3 +75,12 @@ def test_cli_bad_input_exits_2_with_one_line_and_no_traceback():
     assert proc.returncode == 2
     assert proc.stderr.strip() == "cosim: error: automaton.c_s = 0.01 violates c_s >= c_r = 0.25"
     assert "Traceback" not in proc.stderr
+
+
+def test_platoon_spacing_is_front_to_front_and_exclusive_with_gap():
+    s = sc.load("relay_line", ["platoon.spacing_m=700", "platoon.n=3"])
+    assert [v.x_m for v in s.vehicles] == [10000.0, 9300.0, 8600.0]
+    with pytest.raises(sc.ScenarioError, match="platoon.spacing_m = 3.0: must be >= the vehicle length"):
+        sc.load("relay_line", ["platoon.spacing_m=3"])
+    with pytest.raises(sc.ScenarioError, match="at most one of gap_m, spacing_m, equilibrium"):
+        sc.load("relay_line", ["platoon.gap_m=100"])
