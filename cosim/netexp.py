@@ -16,24 +16,18 @@ from __future__ import annotations
 import argparse
 import csv
 import time
-import tomllib
 from pathlib import Path
 
 import numpy as np
 
+from cosim.scenario import read_toml
 from netmodel.config import NetworkConfig
 from netmodel.scenarios import TOPOLOGIES, run_load, run_pdr, run_relay, summarize_load
 
 
 def load_network_config(path: Path) -> NetworkConfig:
     """The ``[network]`` table of a TOML file as a validated NetworkConfig."""
-    try:
-        with open(path, "rb") as f:
-            data = tomllib.load(f)
-    except FileNotFoundError:
-        raise ValueError(f"config file {path} not found") from None
-    except tomllib.TOMLDecodeError as err:
-        raise ValueError(f"{path}: {err}") from None
+    data = read_toml(path, "config file")
     unknown = sorted(set(data) - {"network"})
     if unknown:
         raise ValueError(f"{path}: unknown table [{unknown[0]}]; a network experiment reads only [network]")

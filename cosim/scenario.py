@@ -302,13 +302,18 @@ def read_table(source: str | Path) -> tuple[dict, str]:
             raise ScenarioError(f"scenario = {str(source)!r}: no such file or built-in scenario; "
                                 f"built-ins: {', '.join(builtin_names())}")
         path = BUILTIN_DIR / f"{source}.toml"
+    return read_toml(path, "scenario", ScenarioError), path.stem
+
+
+def read_toml(path: Path, what: str, error: type[ValueError] = ValueError) -> dict:
+    """The table of a TOML file; a missing or malformed file raises ``error`` naming it."""
     try:
         with open(path, "rb") as f:
-            return tomllib.load(f), path.stem
+            return tomllib.load(f)
     except FileNotFoundError:
-        raise ScenarioError(f"scenario = {str(source)!r}: file not found") from None
+        raise error(f"{what} {str(path)!r}: file not found") from None
     except tomllib.TOMLDecodeError as err:
-        raise ScenarioError(f"{path}: not valid TOML: {err}") from None
+        raise error(f"{what} {str(path)!r}: not valid TOML: {err}") from None
 
 
 def parse_override(text: str) -> tuple[list[str], object]:

@@ -18,7 +18,6 @@ from __future__ import annotations
 import hashlib
 import itertools
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -130,14 +129,7 @@ def spec_from_table(table: dict, base_dir: Path = Path(".")) -> SweepSpec:
 def load_spec(path: str | Path) -> SweepSpec:
     """Read and validate a spec file."""
     path = Path(path)
-    try:
-        with open(path, "rb") as f:
-            table = tomllib.load(f)
-    except FileNotFoundError:
-        raise SpecError(f"sweep spec {str(path)!r}: file not found") from None
-    except tomllib.TOMLDecodeError as err:
-        raise SpecError(f"{path}: not valid TOML: {err}") from None
-    return spec_from_table(table, path.parent)
+    return spec_from_table(sc.read_toml(path, "sweep spec", SpecError), path.parent)
 
 
 def tasks(spec: SweepSpec) -> list[RunTask]:
