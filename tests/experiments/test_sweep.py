@@ -98,3 +98,13 @@ def test_bad_spec_is_a_clear_error_with_exit_status_2(tmp_path):
     out = subprocess.run([sys.executable, "-m", "cosim.cli", "sweep", str(spec), "--out", str(tmp_path / "o")],
                          capture_output=True, text=True)
     assert out.returncode == 2 and "automaton.lam = 0.5" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_runs_table_types_columns_and_keeps_lists_and_mixed_values_as_text(tmp_path):
+    from experiments.sweep import write_table
+
+    write_table([{"a": 1, "b": [[0.0, 33.0]], "c": True}, {"a": 2.5, "d": "x", "c": "yes"}], tmp_path / "t.parquet")
+    t = pq.read_table(tmp_path / "t.parquet")
+    assert t.column_names == ["a", "b", "c", "d"]
+    assert t.column("a").to_pylist() == [1.0, 2.5] and t.column("b").to_pylist() == ["[[0.0, 33.0]]", None]
+    assert t.column("c").to_pylist() == ["True", "yes"] and t.column("d").to_pylist() == [None, "x"]
