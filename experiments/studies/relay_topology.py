@@ -101,7 +101,7 @@ def run(out: Path, quick: bool = False, workers: int | None = None, scheduler: s
                      + ("**holds** (4 hops, < 80 ms)" if holds else "**does not hold**"))
     no_relay = [r for r in good if r["sweep"] == "disk" and all(r.get(k) == v for k, v in WORST_CASE.items())
                 and r[POLICY] == "none"]
-    lines += [f"- without relays: {r[f'{TAIL}.delivered_ratio']:.3f} delivered" for r in no_relay]
+    lines += [f"- without relays (seed {r['seed']}): {r[f'{TAIL}.delivered_ratio']:.3f} delivered" for r in no_relay]
     sections = [
         "## The paper's worst case: 5 vehicles 500 m apart, 750 m disk range\n\n" + "\n".join(lines),
         "## All runs (of the leader's WSMs at the last vehicle)\n\n" + md_table(
