@@ -110,9 +110,31 @@ class PhyParams:
         return np.where(ok, np.exp(hdr + pay), 0.0)
 
 
-@dataclass
+class Links:
+    """The receivers of a sender's frames: indices, power (dBm, mW, and mW dense per node, 0 where
+    not received) and the log success of a frame received alone, per (bits, rate), filled on use."""
+
+    __slots__ = ("rx_idx", "rx_dbm", "rx_mw", "mw_at", "lone")
+
+    def __init__(self, rx_idx, rx_dbm, n: int):
+        self.rx_idx, self.rx_dbm = rx_idx, rx_dbm
+        self.rx_mw = dbm_to_mw(rx_dbm)
+        self.mw_at = np.zeros(n)
+        self.mw_at[rx_idx] = self.rx_mw
+        self.lone: dict[tuple, np.ndarray] = {}
+
+
+_NOBODY = (np.zeros(0, np.int64), np.zeros(0, np.int64))
+
+
+@dataclass(eq=False, slots=True)
 class Frame:
-    """One PPDU on the air: a WSM from ``sender`` and its receivers (indices, powers)."""
+    """One PPDU on the air: a WSM from ``sender`` and its receivers (indices, powers).
+
+    ``peers``: the frames on the air at some time during this one whose senders are close enough
+    to share receivers with it, itself included, in start order (None once it has ended);
+    ``win`` and ``locked``: the receivers detecting its preamble and locked onto it, as (node
+    indices, positions in ``rx_idx``)."""
 
     id: int
     sender: int
@@ -126,6 +148,11 @@ class Frame:
     mw_at: np.ndarray  # dense power per node (mW), 0 where not received
     x_m: float = 0.0  # sender position
     y_m: float = 0.0
+    lone: dict | None = None  # the Links' lone-frame log success (cached links only)
+    on_air: bool = True
+    peers: list | None = None
+    win: tuple = _NOBODY
+    locked: tuple = _NOBODY
 
 
 class PhyLayer:
@@ -140,6 +167,8 @@ class PhyLayer:
     def __init__(self, env, n: int, params: PhyParams, trace: Trace, rng: np.random.Generator,
                  busy_window_s=(0.0, np.inf), ideal: bool = False, reach_m: float = np.inf):
         self.env, self.n, self.p, self.trace, self.rng = env, n, params, trace, rng
+        self._trace_failed = trace.wants(Kind.RX_FAILED)
+        self._trace_ok = trace.wants(Kind.RX_OK)
         self._near2 = (2.0 * reach_m) ** 2  # frames from senders farther apart share no receiver
         self.ideal = ideal  # disk model: every frame in range is received unless transmitting
         self.mac = None
@@ -147,9 +176,9 @@ class PhyLayer:
         self._next_id = 0
         self._airtime_s: dict[tuple, float] = {}
         # links without fading come from the Channel's cache (the same arrays for a sender while the
-        # positions stay): their powers in mW, by id(rx dBm array) -> (it, rx indices, mW, dense mW)
+        # positions stay): their Links by id(rx dBm array)
         self.links_cached = False
-        self._mw: dict[int, tuple] = {}
+        self._links: dict[int, Links] = {}
         f = lambda v: np.full(n, v, dtype=float)  # noqa: E731
         i = lambda v: np.full(n, v, dtype=np.int64)  # noqa: E731
         # MAC view of the medium (ns-3 ChannelAccessManager m_lastTxEnd, m_lastRx, m_lastBusyEnd)
@@ -157,13 +186,10 @@ class PhyLayer:
         self.rx_ok = np.ones(n, bool)
         # received power of all frames on the air (mW) and their number
         self.total_mw, self.n_on_air = f(0.0), i(0)
-        # preamble-detection window
+        # preamble-detection window: frame and its power (0 mW without a window)
         self.det_frame, self.det_mw = i(-1), f(0.0)
         # frame the receiver is locked onto after preamble detection
         self.lock_frame = i(-1)
-        # frames on the air or ended less than the longest airtime ago (interference history)
-        self.recent: list[Frame] = []
-        self._longest_s = 0.0
         # busy-time accounting inside busy_window_s: TX/RX/CCA intervals (nodes, start, end), TX alone
         self.window = busy_window_s
         self._busy_log: list[tuple] = []
@@ -184,22 +210,17 @@ class PhyLayer:
     def _extend_cca(self, idx, until):
         """CCA busy until ``until`` (array) where that is later than now."""
         keep = until > self.env.now
-        if not keep.all():
+        if np.count_nonzero(keep) < keep.size:
             idx, until = idx[keep], until[keep]
         if idx.size:
             self._notify_mac(idx)
             self.cca_end[idx] = np.maximum(self.cca_end[idx], until)
             self._busy(idx, until)
 
-    def _near(self, frames, fr: Frame):
-        """The frames whose sender is close enough to ``fr``'s to share receivers with it."""
-        x, y, near2 = fr.x_m, fr.y_m, self._near2
-        return [g for g in frames if (g.x_m - x) ** 2 + (g.y_m - y) ** 2 <= near2]
-
     def _energy_busy_until(self, idx, fr: Frame):
         """Time until which the energy of the frames on the air at ``idx`` (receivers of ``fr``)
         stays at the CCA level."""
-        frames = sorted(self._near(self.active.values(), fr), key=_END_S)
+        frames = sorted([g for g in fr.peers if g.on_air], key=_END_S)
         if len(frames) == 1:  # the energy that reaches the level is that of one frame
             return np.full(idx.size, frames[0].end_s)
         if len(frames) == 2 and not self.ideal:  # the general case below, written out for two frames
@@ -219,19 +240,24 @@ class PhyLayer:
             self._extend_cca(loud, self._energy_busy_until(loud, fr))
 
     # -- SINR over time of a locked frame ------------------------------------------------------
-    def _log_success(self, fr: Frame, nodes, t_from: float, t_to: float, rate: airtime.OfdmRate):
-        """ln P(the bits of ``fr`` sent in [t_from, t_to) at ``rate`` are correct) at ``nodes``.
+    def _log_success(self, fr: Frame, pos, nodes, t_from: float, t_to: float, rate: airtime.OfdmRate):
+        """ln P(the bits of ``fr`` sent in [t_from, t_to) at ``rate`` are correct) at ``nodes``
+        (at positions ``pos`` of ``fr.rx_idx``).
 
         The span is cut into chunks of constant interference at the starts and ends of the
         other frames on the air; each chunk's bits are judged at that chunk's SINR.
         """
-        x, y, near2 = fr.x_m, fr.y_m, self._near2
-        others = [g for g in self.recent if g.end_s > t_from and g.start_s < t_to and g is not fr
-                  and (g.x_m - x) ** 2 + (g.y_m - y) ** 2 <= near2]
-        own = fr.mw_at[nodes]
+        others = [g for g in fr.peers if g.end_s > t_from and g.start_s < t_to and g is not fr]
         em, noise = self.p.error_model, self.p.noise_mw
         if not others:
-            return em.log_success(own / noise, float(math.floor((t_to - t_from) * rate.bits_per_s + 1e-6)), rate)
+            nbits = float(math.floor((t_to - t_from) * rate.bits_per_s + 1e-6))
+            if fr.lone is None:
+                return em.log_success(fr.rx_mw[pos] / noise, nbits, rate)
+            lone = fr.lone.get((nbits, rate.mbps))
+            if lone is None:
+                lone = fr.lone[nbits, rate.mbps] = em.log_success(fr.rx_mw / noise, nbits, rate)
+            return lone[pos]
+        own = fr.rx_mw[pos]
         cuts = sorted({t_from, t_to}.union(*((g.start_s, g.end_s) for g in others)))
         cuts = [t for t in cuts if t_from <= t <= t_to]
         if len(cuts) == 2:  # one chunk: every other frame covers the whole span (the general case below)
@@ -250,23 +276,20 @@ class PhyLayer:
         nbits = np.array([[math.floor((b - a) * bps + 1e-6)] for a, b in zip(cuts, cuts[1:])], dtype=float)
         return em.log_success(own / (noise + interference), nbits, rate).sum(axis=0)
 
-    def _sinr_db(self, fr: Frame, nodes):
-        """SINR of ``fr`` at ``nodes`` now (frame still counted in total_mw), dB."""
-        own = fr.mw_at[nodes]
+    def _sinr_db(self, fr: Frame, sel):
+        """SINR of ``fr`` at its receivers ``sel`` (mask or positions in ``fr.rx_idx``) now (frame
+        still counted in total_mw), dB."""
         if self.ideal:
-            own = np.abs(own)
-        return 10 * np.log10(own / (self.p.noise_mw + np.maximum(self.total_mw[nodes] - own, 0.0)))
-
-    @property
-    def _trace_failed(self) -> bool:
-        return self.trace.wants(Kind.RX_FAILED)
+            own = np.abs(fr.mw_at[fr.rx_idx[sel]])
+        else:
+            own = fr.rx_mw[sel]
+        return 10 * np.log10(own / (self.p.noise_mw + np.maximum(self.total_mw[fr.rx_idx[sel]] - own, 0.0)))
 
     def _drop(self, fr: Frame, sel, reason: Reason):
-        """Trace rx_failed for the receivers ``sel`` (bool mask or indices into fr.rx_idx)."""
-        if self.trace.wants(Kind.RX_FAILED):
-            nodes = fr.rx_idx[sel]
-            self.trace.events(Kind.RX_FAILED, self.env.now, nodes, fr.wsm.source, fr.wsm.serial,
-                              fr.rx_dbm[sel], self._sinr_db(fr, nodes), reason=reason,
+        """Trace rx_failed for the receivers ``sel`` (bool mask or positions in fr.rx_idx)."""
+        if self._trace_failed:
+            self.trace.events(Kind.RX_FAILED, self.env.now, fr.rx_idx[sel], fr.wsm.source, fr.wsm.serial,
+                              fr.rx_dbm[sel], self._sinr_db(fr, sel), reason=reason,
                               sender=fr.sender, hops=fr.wsm.hop_count + 1)
 
     # -- a frame on the air --------------------------------------------------------------------
@@ -278,19 +301,17 @@ class PhyLayer:
             duration = float(airtime.ppdu_duration_s(psdu_bytes, rate, self.p.rounding))
             self._airtime_s[psdu_bytes, rate.mbps] = duration
         rx_idx, rx_dbm = links
-        hit = self._mw.get(id(rx_dbm)) if self.links_cached else None
-        if hit is None or hit[0] is not rx_dbm or hit[1] is not rx_idx:
-            mw = dbm_to_mw(rx_dbm)
-            mw_at = np.zeros(self.n)
-            mw_at[rx_idx] = mw
-            if self.links_cached:
-                if len(self._mw) >= self.n:  # positions changed (the channel returns new arrays)
-                    self._mw.clear()
-                self._mw[id(rx_dbm)] = (rx_dbm, rx_idx, mw, mw_at.copy())
+        if self.links_cached:
+            lk = self._links.get(id(rx_dbm))
+            if lk is None or lk.rx_dbm is not rx_dbm or lk.rx_idx is not rx_idx:
+                if len(self._links) >= self.n:  # positions changed (the channel returns new arrays)
+                    self._links.clear()
+                lk = self._links[id(rx_dbm)] = Links(rx_idx, rx_dbm, self.n)
+            lone = lk.lone
         else:
-            mw, mw_at = hit[2], hit[3].copy()
-        fr = Frame(self._next_id, sender, now, now + duration, rate, wsm, rx_idx, rx_dbm, mw, mw_at,
-                   float(position_m[0]), float(position_m[1]))
+            lk, lone = Links(rx_idx, rx_dbm, self.n), None
+        fr = Frame(self._next_id, sender, now, now + duration, rate, wsm, rx_idx, rx_dbm, lk.rx_mw,
+                   lk.mw_at.copy() if self.ideal else lk.mw_at, float(position_m[0]), float(position_m[1]), lone)
         self._next_id += 1
         self._abort_at_sender(sender)
         if self.mac.pending[sender]:
@@ -311,6 +332,7 @@ class PhyLayer:
                 ofr = self.active[other]
                 self._drop(ofr, ofr.rx_idx == sender, Reason.ABORTED_BY_TX)
                 state[sender] = -1
+        self.det_mw[sender] = 0.0
         if self.ideal:  # nor can it hear the frames on the air any more
             for ofr in self.active.values():
                 ofr.mw_at[sender] = -abs(ofr.mw_at[sender])
@@ -333,9 +355,12 @@ class PhyLayer:
 
     def _start(self, fr: Frame):
         now = self.env.now
-        self.active[fr.id] = fr
-        self.recent.append(fr)
-        self._longest_s = max(self._longest_s, fr.end_s - fr.start_s)
+        active = self.active
+        active[fr.id] = fr
+        x, y, near2 = fr.x_m, fr.y_m, self._near2
+        fr.peers = [g for g in active.values() if (g.x_m - x) ** 2 + (g.y_m - y) ** 2 <= near2]
+        for g in fr.peers[:-1]:  # (fr itself is the last one)
+            g.peers.append(fr)
         r, mw = fr.rx_idx, fr.rx_mw
         self.total_mw[r] += mw
         self.n_on_air[r] += 1
@@ -346,93 +371,112 @@ class PhyLayer:
             return
         tx = self.tx_end[r] > now
         blocked = tx | (self.lock_frame[r] >= 0)  # transmitting, or busy receiving a locked frame
-        det = self.det_frame[r]
-        detecting = (det >= 0) & ~blocked
-        stronger = detecting & (mw > self.det_mw[r])
+        take = ~blocked & (mw > self.det_mw[r])  # idle, or detecting a weaker frame (which loses it)
         if self._trace_failed:
+            det = self.det_frame[r]
+            stronger = take & (det >= 0)
             for sel, reason in ((tx, Reason.TRANSMITTING), (blocked & ~tx, Reason.BUSY_RECEIVING),
-                                (detecting & ~stronger, Reason.BUSY_RECEIVING)):
-                if sel.any():
+                                (~(blocked | take), Reason.BUSY_RECEIVING)):
+                if np.count_nonzero(sel):
                     self._drop(fr, sel, reason)
-        start = ~(blocked | detecting)
-        if stronger.any():  # the weaker frame in the window loses it
-            if self._trace_failed:
-                for fid in np.unique(det[stronger]):
-                    ofr = self.active[fid]
-                    lost = np.isin(ofr.rx_idx, r[stronger & (det == fid)])
-                    self._drop(ofr, lost, Reason.BUSY_RECEIVING)
-            start |= stronger
-        j = r[start]
-        self.det_frame[j], self.det_mw[j] = fr.id, mw[start]
+            for fid in np.unique(det[stronger]).tolist():
+                ofr = active[fid]
+                self._drop(ofr, np.isin(ofr.rx_idx, r[stronger & (det == fid)]), Reason.BUSY_RECEIVING)
+        pos = take.nonzero()[0]
+        j = r[pos]
+        self.det_frame[j], self.det_mw[j] = fr.id, mw[pos]
+        fr.win = j, pos
         # energy of a frame not locked onto may keep CCA busy after the current TX / SIGNAL field
         not_rx = blocked & (self.rx_end[r] <= now)
-        if not_rx.any():
+        if np.count_nonzero(not_rx):
             self._cca_from_energy(r[not_rx], fr)
 
+    @staticmethod
+    def _still(state, fr: Frame, who):
+        """The receivers ``who`` (nodes, positions) whose ``state`` is still ``fr``."""
+        j, pos = who
+        mine = state[j] == fr.id
+        if np.count_nonzero(mine) < mine.size:
+            return j[mine], pos[mine]
+        return who
+
     def _end_window(self, fr: Frame):
-        mine = self.det_frame[fr.rx_idx] == fr.id
-        if not mine.any():
+        j, pos = self._still(self.det_frame, fr, fr.win)
+        fr.win = _NOBODY
+        if not j.size:
             return
-        j = fr.rx_idx[mine]
-        self.det_frame[j] = -1
+        self.det_frame[j], self.det_mw[j] = -1, 0.0
         p = self.p
         total = self.total_mw[j]
         if p.preamble_detection:
-            mw = fr.rx_mw[mine]
+            mw = fr.rx_mw[pos]
             ok = ((mw / (p.noise_mw + np.maximum(total - mw, 0.0))) >= p.preamble_snr) & (
-                fr.rx_dbm[mine] >= p.preamble_rssi_dbm)
+                fr.rx_dbm[pos] >= p.preamble_rssi_dbm)
+            n_ok = np.count_nonzero(ok)
         else:
-            ok = np.ones(j.size, bool)
-        self.lock_frame[j[ok]] = fr.id
-        busy_until = np.where(ok, fr.start_s + HEADER_S, self.env.now)  # locked: CCA busy to the SIGNAL end
-        if not ok.all():
+            n_ok = j.size
+        if n_ok == j.size:
+            fr.locked = j, pos
+        else:
+            fr.locked = j[ok], pos[ok]
             if self._trace_failed:
-                self._drop(fr, np.nonzero(mine)[0][~ok], Reason.PREAMBLE_NOT_DETECTED)
+                self._drop(fr, pos[~ok], Reason.PREAMBLE_NOT_DETECTED)
             loud = ~ok & (total >= p.cca_mw)  # not detected: busy while the energy lasts
-            if loud.any():
-                busy_until[loud] = self._energy_busy_until(j[loud], fr)
-        self._extend_cca(j, busy_until)
+            if np.count_nonzero(loud):
+                loud = j[loud]
+                self._extend_cca(loud, self._energy_busy_until(loud, fr))
+        k = fr.locked[0]
+        if k.size:  # locked: CCA busy to the SIGNAL end
+            self.lock_frame[k] = fr.id
+            self._notify_mac(k)
+            until = fr.start_s + HEADER_S
+            self.cca_end[k] = np.maximum(self.cca_end[k], until)
+            self._busy(k, until)
 
     def _end_signal(self, fr: Frame):
-        mine = self.lock_frame[fr.rx_idx] == fr.id
-        if not mine.any():
+        if not fr.locked[0].size:
             return
-        j = fr.rx_idx[mine]
-        log_ok = self._log_success(fr, j, fr.start_s + PREAMBLE_S, fr.start_s + HEADER_S, SIGNAL_RATE)
+        j, pos = self._still(self.lock_frame, fr, fr.locked)
+        if not j.size:
+            fr.locked = _NOBODY
+            return
+        log_ok = self._log_success(fr, pos, j, fr.start_s + PREAMBLE_S, fr.start_s + HEADER_S, SIGNAL_RATE)
         ok = self.rng.random(j.size) < np.exp(log_ok)
-        if (~ok).any():
+        if np.count_nonzero(ok) < ok.size:
             if self._trace_failed:
-                self._drop(fr, np.nonzero(mine)[0][~ok], Reason.HEADER_ERROR)
+                self._drop(fr, pos[~ok], Reason.HEADER_ERROR)
             self.lock_frame[j[~ok]] = -1
             self._cca_from_energy(j[~ok], fr)
-        k = j[ok]
-        if k.size:
-            self._notify_mac(k)
-            self.rx_end[k] = fr.end_s
-            self.rx_ok[k] = True
-            self._busy(k, fr.end_s)
+            j, pos = j[ok], pos[ok]
+        fr.locked = j, pos
+        if j.size:
+            self._notify_mac(j)
+            self.rx_end[j] = fr.end_s
+            self.rx_ok[j] = True
+            self._busy(j, fr.end_s)
 
     def _end(self, fr: Frame):
         del self.active[fr.id]
+        fr.on_air = False
         now = self.env.now
         self.trace.event(Kind.TX_END, now, fr.sender, fr.wsm.source, fr.wsm.serial)
-        r = fr.rx_idx
-        mine = self.lock_frame[r] == fr.id
-        j = r[mine]
+        j, pos = self._still(self.lock_frame, fr, fr.locked) if fr.locked[0].size else fr.locked
         if j.size:
             self.lock_frame[j] = -1
-            ok = self.rng.random(j.size) < np.exp(self._log_success(fr, j, fr.start_s + HEADER_S, fr.end_s, fr.rate))
+            ok = self.rng.random(j.size) < np.exp(self._log_success(fr, pos, j, fr.start_s + HEADER_S, fr.end_s,
+                                                                    fr.rate))
             self.rx_ok[j] = ok if self.mac.eifs else True
-            if ok.all():
-                self._delivered(fr, mine)
+            n_ok = np.count_nonzero(ok)
+            if n_ok == ok.size:
+                self._delivered(fr, pos)
             else:
                 if self._trace_failed:
-                    self._drop(fr, np.nonzero(mine)[0][~ok], Reason.PAYLOAD_ERROR)
-                if ok.any():
-                    self._delivered(fr, np.nonzero(mine)[0][ok])
+                    self._drop(fr, pos[~ok], Reason.PAYLOAD_ERROR)
+                if n_ok:
+                    self._delivered(fr, pos[ok])
         self._off_air(fr)
-        self.recent = [g for g in self.recent if g.end_s > now - self._longest_s]
         self._cca_from_energy(j, fr)
+        fr.peers = fr.locked = None
         self.mac.tx_ended(fr.sender)
 
     def _off_air(self, fr: Frame):
@@ -443,20 +487,21 @@ class PhyLayer:
 
     def _end_ideal(self, fr: Frame):
         del self.active[fr.id]
+        fr.on_air = False
         self.trace.event(Kind.TX_END, self.env.now, fr.sender, fr.wsm.source, fr.wsm.serial)
         self._off_air(fr)
-        self.recent.remove(fr)
         heard = fr.mw_at[fr.rx_idx] > 0
-        if (~heard).any():
+        if np.count_nonzero(heard) < heard.size:
             self._drop(fr, ~heard, Reason.TRANSMITTING)
-        self._delivered(fr, np.nonzero(heard)[0])
+        self._delivered(fr, heard.nonzero()[0])
+        fr.peers = None
         self.mac.tx_ended(fr.sender)
 
-    def _delivered(self, fr: Frame, sel):
-        nodes = fr.rx_idx[sel]
-        if self.trace.wants(Kind.RX_OK):
-            self.trace.events(Kind.RX_OK, self.env.now, nodes, fr.wsm.source, fr.wsm.serial, fr.rx_dbm[sel],
-                              self._sinr_db(fr, nodes), self.env.now - fr.wsm.generated_s,
+    def _delivered(self, fr: Frame, pos):
+        nodes = fr.rx_idx[pos]
+        if self._trace_ok:
+            self.trace.events(Kind.RX_OK, self.env.now, nodes, fr.wsm.source, fr.wsm.serial, fr.rx_dbm[pos],
+                              self._sinr_db(fr, pos), self.env.now - fr.wsm.generated_s,
                               sender=fr.sender, hops=fr.wsm.hop_count + 1)
         self.mac.received(nodes, fr)
 
