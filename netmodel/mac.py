@@ -68,7 +68,10 @@ class AccessCategory:
 
 
 class Station:
-    """The EDCA MAC of one node; reads the medium state of its node from the PhyLayer arrays."""
+    """The EDCA MAC of one node; reads the medium state of its node from the PhyLayer arrays.
+
+    ``grant`` arguments are the current ``_grant_start()`` (s), passed on while the medium state
+    cannot have changed."""
 
     def __init__(self, node, mac: "Mac"):
         self.node, self.mac = node, mac
@@ -76,7 +79,8 @@ class Station:
         self._acs = list(self.acs.values())
         self._timer_at = None
         self._timer_token = 0
-        for ac in self.acs.values():
+        self.pending = False  # some AC has slots to count down or is requested (mirrored in mac.pending)
+        for ac in self._acs:
             self._draw_backoff(ac)
 
     # -- medium ----------------------------------------------------------------------------
@@ -91,16 +95,16 @@ class Station:
         phy, n, now = self.mac.phy, self.node, self.mac.env.now
         return phy.rx_end.item(n) > now or phy.tx_end.item(n) > now or phy.cca_end.item(n) > now
 
-    def _backoff_start(self, ac, grant):
-        return max(ac.backoff_start, grant + ac.aifsn * SLOT_S)
+    @staticmethod
+    def _backoff_end(ac, grant):
+        return max(ac.backoff_start, grant + ac.aifsn * SLOT_S) + ac.slots * SLOT_S
 
-    def _backoff_end(self, ac, grant):
-        return self._backoff_start(ac, grant) + ac.slots * SLOT_S
-
-    def update_backoff(self):
+    def update_backoff(self, grant=None):
         """Count down the idle slots elapsed so far (ns-3 ``UpdateBackoff``; an AC without
         slots left keeps its backoff start, which only matters through max() with later grants)."""
-        now, grant = self.mac.env.now, None
+        if not self.pending:
+            return
+        now = self.mac.env.now
         for ac in self._acs:
             if ac.slots:
                 if grant is None:
@@ -118,7 +122,9 @@ class Station:
             if ac.slots or ac.requested:
                 pending = True
                 break
-        self.mac.pending[self.node] = pending
+        if pending is not self.pending:
+            self.pending = pending
+            self.mac.pending[self.node] = pending
 
     def _draw_backoff(self, ac):
         ac.slots = int(self.mac.rng.integers(0, ac.cw + 1))
@@ -136,27 +142,35 @@ class Station:
         trace.event(Kind.ENQUEUED, env.now, self.node, wsm.source, wsm.serial)
         if ac.requested or ac.granted:
             return
-        self.update_backoff()
+        grant = self._grant_start()
+        self.update_backoff(grant)
         if not had_frames and ac.slots == 0:
             if self._busy():
                 self._draw_backoff(ac)
             else:
                 ac.backoff_start = env.now
-        self._request(ac)
+        self._request(ac, grant)
 
-    def _request(self, ac):
-        grant = self._grant_start() + ac.aifsn * SLOT_S
-        if ac.backoff_start > grant:  # align a recent backoff start to the next slot boundary
-            ac.backoff_start = grant + (int((ac.backoff_start - grant) / SLOT_S + 1e-6) + 1) * SLOT_S
-        self.update_backoff()
+    def _request(self, ac, grant=None):
+        if grant is None:
+            grant = self._grant_start()
+        start = grant + ac.aifsn * SLOT_S
+        if ac.backoff_start > start:  # align a recent backoff start to the next slot boundary
+            ac.backoff_start = start + (int((ac.backoff_start - start) / SLOT_S + 1e-6) + 1) * SLOT_S
+        self.update_backoff(grant)
         ac.requested = True
         self._refresh_pending()
-        self._grant()
-        self._restart_timer()
+        self._grant_and_restart(grant)
 
-    def _grant(self):
-        now, grant = self.mac.env.now, self._grant_start()
-        ready = [ac for ac in self.acs.values() if ac.requested and self._backoff_end(ac, grant) <= now + _EPS]
+    def _grant_and_restart(self, grant):
+        """Transmit if an AC's backoff has ended, and time the next backoff end."""
+        if not self._grant(grant):
+            self._restart_timer(grant)
+
+    def _grant(self, grant) -> bool:
+        """Hand the frame of the AC whose backoff has ended to the PHY; whether one was sent."""
+        now = self.mac.env.now
+        ready = [ac for ac in self._acs if ac.requested and self._backoff_end(ac, grant) <= now + _EPS]
         while ready:
             winner = ready.pop(0)
             pending = self._dequeue(winner)
@@ -173,7 +187,9 @@ class Station:
             self.mac.transmit(self.node, pending)
             for loser in ready:
                 self._request(loser)
-            return
+            self._restart_timer(self._grant_start())
+            return True
+        return False
 
     def _dequeue(self, ac):
         now, trace = self.mac.env.now, self.mac.trace
@@ -184,13 +200,16 @@ class Station:
             trace.event(Kind.QUEUE_DROP, now, self.node, p.wsm.source, p.wsm.serial, reason=Reason.EXPIRED)
         return None
 
-    def _restart_timer(self):
-        now, grant = self.mac.env.now, self._grant_start()
-        ends = [self._backoff_end(ac, grant) for ac in self.acs.values() if ac.requested]
-        ends = [e for e in ends if e > now + _EPS]
-        if not ends:
+    def _restart_timer(self, grant):
+        now = self.mac.env.now
+        when = None
+        for ac in self._acs:
+            if ac.requested:
+                end = self._backoff_end(ac, grant)
+                if end > now + _EPS and (when is None or end < when):
+                    when = end
+        if when is None:
             return
-        when = min(ends)
         if self._timer_at is not None and now < self._timer_at <= when + _EPS:
             return
         self._timer_at = when
@@ -202,13 +221,13 @@ class Station:
         if token != self._timer_token:
             return
         self._timer_at = None
-        self.update_backoff()
-        self._grant()
-        self._restart_timer()
+        grant = self._grant_start()
+        self.update_backoff(grant)
+        self._grant_and_restart(grant)
 
     def tx_ended(self):
         """Channel released after a broadcast: reset CW, post-transmission backoff, next frame."""
-        for ac in self.acs.values():
+        for ac in self._acs:
             if ac.granted:
                 ac.granted = False
                 ac.cw = ac.cw_min
@@ -230,10 +249,6 @@ class Mac:
         self.deliver = deliver  # (nodes, frame) -> None
         self.pending = np.zeros(n, bool)
         self.stations = [Station(i, self) for i in range(n)]
-
-    def update_backoff(self, nodes):
-        for i in nodes:
-            self.stations[i].update_backoff()
 
     def tx_ended(self, node):
         self.stations[node].tx_ended()

@@ -112,9 +112,10 @@ class PhyParams:
 
 class Links:
     """The receivers of a sender's frames: indices, power (dBm, mW, and mW dense per node, 0 where
-    not received) and the log success of a frame received alone, per (bits, rate), filled on use."""
+    not received), the log success of a frame received alone per (bits, rate) and ``alone``, filled
+    on use."""
 
-    __slots__ = ("rx_idx", "rx_dbm", "rx_mw", "mw_at", "lone")
+    __slots__ = ("rx_idx", "rx_dbm", "rx_mw", "mw_at", "lone", "_alone")
 
     def __init__(self, rx_idx, rx_dbm, n: int):
         self.rx_idx, self.rx_dbm = rx_idx, rx_dbm
@@ -122,6 +123,23 @@ class Links:
         self.mw_at = np.zeros(n)
         self.mw_at[rx_idx] = self.rx_mw
         self.lone: dict[tuple, np.ndarray] = {}
+        self._alone = None
+
+    def alone(self, p: PhyParams):
+        """A frame that no other overlaps, at the end of its detection window on all receivers:
+        (nodes, positions) detecting it, positions not detecting it, nodes where it alone reaches
+        the CCA level, and its SINR at each receiver (dB)."""
+        if self._alone is None:
+            mw, noise = self.rx_mw, p.noise_mw
+            # the expressions of the general case with the total power equal to the frame's own
+            if p.preamble_detection:
+                ok = ((mw / (noise + np.maximum(mw - mw, 0.0))) >= p.preamble_snr) & (self.rx_dbm >= p.preamble_rssi_dbm)
+            else:
+                ok = np.ones(mw.size, bool)
+            pos = ok.nonzero()[0]
+            self._alone = ((self.rx_idx[pos], pos), (~ok).nonzero()[0], self.rx_idx[~ok & (mw >= p.cca_mw)],
+                           10 * np.log10(mw / (noise + np.maximum(mw - mw, 0.0))))
+        return self._alone
 
 
 _NOBODY = (np.zeros(0, np.int64), np.zeros(0, np.int64))
@@ -133,8 +151,9 @@ class Frame:
 
     ``peers``: the frames on the air at some time during this one whose senders are close enough
     to share receivers with it, itself included, in start order (None once it has ended);
-    ``win`` and ``locked``: the receivers detecting its preamble and locked onto it, as (node
-    indices, positions in ``rx_idx``)."""
+    ``win`` and ``locked``: the receivers detecting its preamble (None: all) and locked onto it,
+    as (node indices, positions in ``rx_idx``); ``unlocked``: a receiver locked onto it was taken
+    away by another frame (it started to transmit)."""
 
     id: int
     sender: int
@@ -148,11 +167,13 @@ class Frame:
     mw_at: np.ndarray  # dense power per node (mW), 0 where not received
     x_m: float = 0.0  # sender position
     y_m: float = 0.0
+    links: Links | None = None
     lone: dict | None = None  # the Links' lone-frame log success (cached links only)
     on_air: bool = True
     peers: list | None = None
-    win: tuple = _NOBODY
+    win: tuple | None = _NOBODY
     locked: tuple = _NOBODY
+    unlocked: bool = False
 
 
 class PhyLayer:
@@ -190,6 +211,7 @@ class PhyLayer:
         self.det_frame, self.det_mw = i(-1), f(0.0)
         # frame the receiver is locked onto after preamble detection
         self.lock_frame = i(-1)
+        self._starting = 0  # frames transmitted whose start stage has not run yet
         # busy-time accounting inside busy_window_s: TX/RX/CCA intervals (nodes, start, end), TX alone
         self.window = busy_window_s
         self._busy_log: list[tuple] = []
@@ -208,21 +230,25 @@ class PhyLayer:
                 stations[i].update_backoff()
 
     def _extend_cca(self, idx, until):
-        """CCA busy until ``until`` (array) where that is later than now."""
-        keep = until > self.env.now
-        if np.count_nonzero(keep) < keep.size:
-            idx, until = idx[keep], until[keep]
+        """CCA busy until ``until`` (s, array or float) where that is later than now."""
+        if isinstance(until, float):
+            if until <= self.env.now:
+                return
+        else:
+            keep = until > self.env.now
+            if np.count_nonzero(keep) < keep.size:
+                idx, until = idx[keep], until[keep]
         if idx.size:
             self._notify_mac(idx)
             self.cca_end[idx] = np.maximum(self.cca_end[idx], until)
             self._busy(idx, until)
 
     def _energy_busy_until(self, idx, fr: Frame):
-        """Time until which the energy of the frames on the air at ``idx`` (receivers of ``fr``)
-        stays at the CCA level."""
+        """Time (s, array, or a float for all) until which the energy of the frames on the air at
+        ``idx`` (receivers of ``fr``) stays at the CCA level."""
         frames = sorted([g for g in fr.peers if g.on_air], key=_END_S)
         if len(frames) == 1:  # the energy that reaches the level is that of one frame
-            return np.full(idx.size, frames[0].end_s)
+            return frames[0].end_s
         if len(frames) == 2 and not self.ideal:  # the general case below, written out for two frames
             first, second = frames[0].mw_at[idx], frames[1].mw_at[idx]
             return np.where((first + second) - first < self.p.cca_mw, frames[0].end_s, frames[1].end_s)
@@ -276,20 +302,18 @@ class PhyLayer:
         nbits = np.array([[math.floor((b - a) * bps + 1e-6)] for a, b in zip(cuts, cuts[1:])], dtype=float)
         return em.log_success(own / (noise + interference), nbits, rate).sum(axis=0)
 
-    def _sinr_db(self, fr: Frame, sel):
-        """SINR of ``fr`` at its receivers ``sel`` (mask or positions in ``fr.rx_idx``) now (frame
-        still counted in total_mw), dB."""
-        if self.ideal:
-            own = np.abs(fr.mw_at[fr.rx_idx[sel]])
-        else:
-            own = fr.rx_mw[sel]
-        return 10 * np.log10(own / (self.p.noise_mw + np.maximum(self.total_mw[fr.rx_idx[sel]] - own, 0.0)))
+    def _sinr_db(self, fr: Frame, sel, nodes):
+        """SINR of ``fr`` at its receivers ``nodes`` (``sel``: mask or positions in ``fr.rx_idx``)
+        now (frame still counted in total_mw), dB."""
+        own = np.abs(fr.mw_at[nodes]) if self.ideal else fr.rx_mw[sel]
+        return 10 * np.log10(own / (self.p.noise_mw + np.maximum(self.total_mw[nodes] - own, 0.0)))
 
     def _drop(self, fr: Frame, sel, reason: Reason):
         """Trace rx_failed for the receivers ``sel`` (bool mask or positions in fr.rx_idx)."""
         if self._trace_failed:
-            self.trace.events(Kind.RX_FAILED, self.env.now, fr.rx_idx[sel], fr.wsm.source, fr.wsm.serial,
-                              fr.rx_dbm[sel], self._sinr_db(fr, sel), reason=reason,
+            nodes = fr.rx_idx[sel]
+            self.trace.events(Kind.RX_FAILED, self.env.now, nodes, fr.wsm.source, fr.wsm.serial,
+                              fr.rx_dbm[sel], self._sinr_db(fr, sel, nodes), reason=reason,
                               sender=fr.sender, hops=fr.wsm.hop_count + 1)
 
     # -- a frame on the air --------------------------------------------------------------------
@@ -311,11 +335,11 @@ class PhyLayer:
         else:
             lk, lone = Links(rx_idx, rx_dbm, self.n), None
         fr = Frame(self._next_id, sender, now, now + duration, rate, wsm, rx_idx, rx_dbm, lk.rx_mw,
-                   lk.mw_at.copy() if self.ideal else lk.mw_at, float(position_m[0]), float(position_m[1]), lone)
+                   lk.mw_at.copy() if self.ideal else lk.mw_at, float(position_m[0]), float(position_m[1]), lk, lone)
         self._next_id += 1
+        self._starting += 1
         self._abort_at_sender(sender)
-        if self.mac.pending[sender]:
-            self.mac.stations[sender].update_backoff()
+        self.mac.stations[sender].update_backoff()
         self.tx_end[sender] = fr.end_s
         self.rx_ok[sender] = True
         self._busy_log.append((sender, now, fr.end_s))
@@ -332,6 +356,7 @@ class PhyLayer:
                 ofr = self.active[other]
                 self._drop(ofr, ofr.rx_idx == sender, Reason.ABORTED_BY_TX)
                 state[sender] = -1
+                ofr.unlocked = True
         self.det_mw[sender] = 0.0
         if self.ideal:  # nor can it hear the frames on the air any more
             for ofr in self.active.values():
@@ -339,6 +364,7 @@ class PhyLayer:
 
     # stages of a frame on the air, scheduled exactly as the timeouts of a SimPy process would be
     def _stage_start(self, fr: Frame):
+        self._starting -= 1
         self._start(fr)
         if self.ideal:
             self.env.schedule(Call(lambda _ev: self._end_ideal(fr)), NORMAL, fr.end_s - fr.start_s)
@@ -364,10 +390,15 @@ class PhyLayer:
         r, mw = fr.rx_idx, fr.rx_mw
         self.total_mw[r] += mw
         self.n_on_air[r] += 1
+        if len(fr.peers) == 1 and not self._starting and not self.ideal:
+            # no frame that shares a receiver is on the air, nor any receiver transmitting
+            self.det_frame[r], self.det_mw[r] = fr.id, mw
+            fr.win = None
+            return
         if self.ideal:
             transmitting = self.tx_end[r] > now
             fr.mw_at[r[transmitting]] *= -1.0  # marks a receiver that cannot hear this frame
-            self._extend_cca(r, np.full(r.size, fr.end_s))
+            self._extend_cca(r, fr.end_s)
             return
         tx = self.tx_end[r] > now
         blocked = tx | (self.lock_frame[r] >= 0)  # transmitting, or busy receiving a locked frame
@@ -401,7 +432,10 @@ class PhyLayer:
         return who
 
     def _end_window(self, fr: Frame):
-        j, pos = self._still(self.det_frame, fr, fr.win)
+        if fr.win is None and len(fr.peers) == 1:
+            self._end_window_alone(fr)
+            return
+        j, pos = self._still(self.det_frame, fr, fr.win or (fr.rx_idx, np.arange(fr.rx_idx.size)))
         fr.win = _NOBODY
         if not j.size:
             return
@@ -425,18 +459,30 @@ class PhyLayer:
             if np.count_nonzero(loud):
                 loud = j[loud]
                 self._extend_cca(loud, self._energy_busy_until(loud, fr))
+        self._lock(fr)
+
+    def _end_window_alone(self, fr: Frame):
+        """``_end_window`` of a frame detected by all its receivers that no other frame overlaps."""
+        r = fr.rx_idx
+        self.det_frame[r], self.det_mw[r] = -1, 0.0
+        fr.win = _NOBODY
+        fr.locked, undetected, loud, _ = fr.links.alone(self.p)
+        if undetected.size and self._trace_failed:
+            self._drop(fr, undetected, Reason.PREAMBLE_NOT_DETECTED)
+        if loud.size:
+            self._extend_cca(loud, fr.end_s)
+        self._lock(fr)
+
+    def _lock(self, fr: Frame):
         k = fr.locked[0]
         if k.size:  # locked: CCA busy to the SIGNAL end
             self.lock_frame[k] = fr.id
-            self._notify_mac(k)
-            until = fr.start_s + HEADER_S
-            self.cca_end[k] = np.maximum(self.cca_end[k], until)
-            self._busy(k, until)
+            self._extend_cca(k, fr.start_s + HEADER_S)
 
     def _end_signal(self, fr: Frame):
         if not fr.locked[0].size:
             return
-        j, pos = self._still(self.lock_frame, fr, fr.locked)
+        j, pos = self._still(self.lock_frame, fr, fr.locked) if fr.unlocked else fr.locked
         if not j.size:
             fr.locked = _NOBODY
             return
@@ -460,7 +506,7 @@ class PhyLayer:
         fr.on_air = False
         now = self.env.now
         self.trace.event(Kind.TX_END, now, fr.sender, fr.wsm.source, fr.wsm.serial)
-        j, pos = self._still(self.lock_frame, fr, fr.locked) if fr.locked[0].size else fr.locked
+        j, pos = self._still(self.lock_frame, fr, fr.locked) if fr.unlocked else fr.locked
         if j.size:
             self.lock_frame[j] = -1
             ok = self.rng.random(j.size) < np.exp(self._log_success(fr, pos, j, fr.start_s + HEADER_S, fr.end_s,
@@ -468,14 +514,15 @@ class PhyLayer:
             self.rx_ok[j] = ok if self.mac.eifs else True
             n_ok = np.count_nonzero(ok)
             if n_ok == ok.size:
-                self._delivered(fr, pos)
+                self._delivered(fr, pos, j)
             else:
                 if self._trace_failed:
                     self._drop(fr, pos[~ok], Reason.PAYLOAD_ERROR)
                 if n_ok:
-                    self._delivered(fr, pos[ok])
+                    self._delivered(fr, pos[ok], j[ok])
         self._off_air(fr)
-        self._cca_from_energy(j, fr)
+        if any(g.on_air for g in fr.peers):
+            self._cca_from_energy(j, fr)
         fr.peers = fr.locked = None
         self.mac.tx_ended(fr.sender)
 
@@ -493,15 +540,17 @@ class PhyLayer:
         heard = fr.mw_at[fr.rx_idx] > 0
         if np.count_nonzero(heard) < heard.size:
             self._drop(fr, ~heard, Reason.TRANSMITTING)
-        self._delivered(fr, heard.nonzero()[0])
+        pos = heard.nonzero()[0]
+        self._delivered(fr, pos, fr.rx_idx[pos])
         fr.peers = None
         self.mac.tx_ended(fr.sender)
 
-    def _delivered(self, fr: Frame, pos):
-        nodes = fr.rx_idx[pos]
+    def _delivered(self, fr: Frame, pos, nodes):
+        """The receivers ``nodes`` (positions ``pos`` in ``fr.rx_idx``) decoded ``fr``."""
         if self._trace_ok:
             self.trace.events(Kind.RX_OK, self.env.now, nodes, fr.wsm.source, fr.wsm.serial, fr.rx_dbm[pos],
-                              self._sinr_db(fr, pos), self.env.now - fr.wsm.generated_s,
+                              fr.links.alone(self.p)[3][pos] if len(fr.peers) == 1 and not self.ideal
+                              else self._sinr_db(fr, pos, nodes), self.env.now - fr.wsm.generated_s,
                               sender=fr.sender, hops=fr.wsm.hop_count + 1)
         self.mac.received(nodes, fr)
 

@@ -9,7 +9,7 @@ PSID p-encoded in 1-4 octets, WSM length in 1-2 octets (length/count encoding, Â
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 WSMP_VERSION = 3
 PSID_MAX = 0x10204080 - 1
@@ -46,6 +46,7 @@ def count_length(value: int) -> int:
     return 1 if value < 0x80 else 2
 
 
+@lru_cache(maxsize=1024)
 def header_bytes(psid: int, payload_bytes: int, extensions: bool = False) -> int:
     """Size of the WSMP-N and -T headers, octets (4 minimum, 18 maximum)."""
     n_header = 1 + (1 + 3 * EXTENSION_ELEMENT_BYTES if extensions else 0)
