@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .phy import call_at
+from .phy import NORMAL, Call
 from .trace import Kind, Reason
 
 SLOT_S = 13e-6
@@ -104,7 +104,7 @@ class Station:
         slots left keeps its backoff start, which only matters through max() with later grants)."""
         if not self.pending:
             return
-        now = self.mac.env.now
+        now, pending = self.mac.env.now, False
         for ac in self._acs:
             if ac.slots:
                 if grant is None:
@@ -114,7 +114,8 @@ class Station:
                     n = min(int((now - start) / SLOT_S + 1e-6) + 1, ac.slots)
                     ac.slots -= n
                     ac.backoff_start = start + n * SLOT_S
-        self._refresh_pending()
+            pending = pending or bool(ac.slots) or ac.requested
+        self._set_pending(pending)
 
     def _refresh_pending(self):
         pending = False
@@ -122,6 +123,9 @@ class Station:
             if ac.slots or ac.requested:
                 pending = True
                 break
+        self._set_pending(pending)
+
+    def _set_pending(self, pending: bool):
         if pending is not self.pending:
             self.pending = pending
             self.mac.pending[self.node] = pending
@@ -169,8 +173,11 @@ class Station:
 
     def _grant(self, grant) -> bool:
         """Hand the frame of the AC whose backoff has ended to the PHY; whether one was sent."""
+        due = self.mac.env.now + _EPS
+        ready = [ac for ac in self._acs if ac.requested and self._backoff_end(ac, grant) <= due]
+        if not ready:
+            return False
         now = self.mac.env.now
-        ready = [ac for ac in self._acs if ac.requested and self._backoff_end(ac, grant) <= now + _EPS]
         while ready:
             winner = ready.pop(0)
             pending = self._dequeue(winner)
@@ -215,7 +222,7 @@ class Station:
         self._timer_at = when
         self._timer_token += 1
         token = self._timer_token
-        call_at(self.mac.env, when - now, lambda _ev: self._timeout(token))
+        self.mac.env.schedule(Call(lambda _ev: self._timeout(token)), NORMAL, when - now)
 
     def _timeout(self, token):
         if token != self._timer_token:

@@ -17,6 +17,7 @@ import simpy
 
 from .config import NetworkConfig
 from .network import Network
+from .phy import call_at
 from .trace import Kind, Trace
 
 BIN_M = 50.0
@@ -98,14 +99,14 @@ def run_load(config: NetworkConfig, n: int, spacing_m: float, duration_s: float,
     offsets = net.rng.uniform(0.0, interval, n)
     sent = np.ceil((duration_s - offsets) / interval).astype(int)
 
-    def beacons(node):
-        yield env.timeout(offsets[node])
-        for _ in range(sent[node]):
-            net.send(node, payload_bytes)
-            yield env.timeout(interval)
+    def beacon(node, left):  # (the events of a process sending, then waiting ``interval``)
+        net.send(node, payload_bytes)
+        if left > 1:
+            call_at(env, interval, lambda _ev: beacon(node, left - 1))
 
     for node in range(n):
-        env.process(beacons(node))
+        if sent[node] > 0:
+            call_at(env, offsets[node], lambda _ev, node=node: beacon(node, sent[node]))
     t0 = time.perf_counter()
     env.run(until=duration_s + drain_s)
     wall = time.perf_counter() - t0

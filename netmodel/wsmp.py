@@ -9,7 +9,7 @@ PSID p-encoded in 1-4 octets, WSM length in 1-2 octets (length/count encoding, Â
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import cached_property, lru_cache
+from functools import lru_cache
 
 WSMP_VERSION = 3
 PSID_MAX = 0x10204080 - 1
@@ -55,7 +55,8 @@ def header_bytes(psid: int, payload_bytes: int, extensions: bool = False) -> int
 
 @dataclass(frozen=True)
 class Wsm:
-    """One WAVE Short Message; sizes in octets, time in s, power in dBm."""
+    """One WAVE Short Message; sizes in octets, time in s, power in dBm (``header_bytes``: the
+    WSMP-N and -T headers)."""
 
     source: int
     serial: int
@@ -78,16 +79,13 @@ class Wsm:
                              f"{', '.join(map(repr, MESSAGE_CLASSES))}")
         if self.payload_bytes < 0:
             raise ValueError(f"payload_bytes must be >= 0, not {self.payload_bytes}")
+        object.__setattr__(self, "header_bytes", header_bytes(self.psid, self.payload_bytes, self.extensions))
         total = self.header_bytes + self.payload_bytes
         if total > self.max_length_bytes:
             raise WsmTooLong(
                 f"WSM of {self.payload_bytes} payload octets + {self.header_bytes} header octets = "
                 f"{total} exceeds WsmMaxLength {self.max_length_bytes}"
             )
-
-    @cached_property
-    def header_bytes(self) -> int:
-        return header_bytes(self.psid, self.payload_bytes, self.extensions)
 
     @property
     def wire_bytes(self) -> int:
