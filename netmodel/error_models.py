@@ -113,7 +113,11 @@ class NistErrorModel:
     def log_success(self, sinr, nbits, r: OfdmRate):
         """ln P(``nbits`` bits at rate ``r`` all correct) at linear ``sinr``; vectorised."""
         db = 10.0 * np.log10(np.maximum(sinr, 1e-30))
-        return np.asarray(nbits, dtype=float) * np.interp(db, TABLE_DB, self._table(r), left=_FLOOR, right=0.0)
+        table = self._tables.get(r.mbps)
+        if table is None:
+            table = self._table(r)
+        per_bit = np.interp(db, TABLE_DB, table, left=_FLOOR, right=0.0)
+        return (nbits if isinstance(nbits, float) else np.asarray(nbits, dtype=float)) * per_bit
 
 
 UBLOX_THRESHOLDS_DB = {3.0: 4.1, 4.5: 5.6, 6.0: 6.5, 9.0: 9.0, 12.0: 11.7, 18.0: 15.5, 24.0: 19.9, 27.0: 22.0}

@@ -229,8 +229,9 @@ class PhyLayer:
             for i in pend.tolist():
                 stations[i].update_backoff()
 
-    def _extend_cca(self, idx, until):
-        """CCA busy until ``until`` (s, array or float) where that is later than now."""
+    def _extend_cca(self, idx, until, notify=True):
+        """CCA busy until ``until`` (s, array or float) where that is later than now; ``notify``:
+        the MAC counts down the idle slots before (not needed where the medium is busy already)."""
         if isinstance(until, float):
             if until <= self.env.now:
                 return
@@ -239,7 +240,8 @@ class PhyLayer:
             if np.count_nonzero(keep) < keep.size:
                 idx, until = idx[keep], until[keep]
         if idx.size:
-            self._notify_mac(idx)
+            if notify:
+                self._notify_mac(idx)
             self.cca_end[idx] = np.maximum(self.cca_end[idx], until)
             self._busy(idx, until)
 
@@ -260,10 +262,13 @@ class PhyLayer:
         return ends[np.argmax(after < self.p.cca_mw, axis=0)]
 
     def _cca_from_energy(self, idx, fr: Frame):
-        """CCA busy while the energy on the air at ``idx`` (receivers of ``fr``) reaches the CCA level."""
+        """CCA busy while the energy on the air at ``idx`` (receivers of ``fr``) reaches the CCA level.
+
+        The callers pass nodes transmitting, in the preamble or SIGNAL field of a locked frame, or
+        at the end of one: their medium is busy until at least now, so no idle slot is counted."""
         loud = idx[self.total_mw[idx] >= self.p.cca_mw]
         if loud.size and self.active:
-            self._extend_cca(loud, self._energy_busy_until(loud, fr))
+            self._extend_cca(loud, self._energy_busy_until(loud, fr), notify=False)
 
     # -- SINR over time of a locked frame ------------------------------------------------------
     def _log_success(self, fr: Frame, pos, nodes, t_from: float, t_to: float, rate: airtime.OfdmRate):
@@ -284,14 +289,14 @@ class PhyLayer:
                 lone = fr.lone[nbits, rate.mbps] = em.log_success(fr.rx_mw / noise, nbits, rate)
             return lone[pos]
         own = fr.rx_mw[pos]
-        cuts = sorted({t_from, t_to}.union(*((g.start_s, g.end_s) for g in others)))
-        cuts = [t for t in cuts if t_from <= t <= t_to]
-        if len(cuts) == 2:  # one chunk: every other frame covers the whole span (the general case below)
+        inner = sorted({t for g in others for t in (g.start_s, g.end_s) if t_from < t < t_to})
+        if not inner:  # one chunk: every other frame covers the whole span (the general case below)
             interference = others[0].mw_at[nodes]
             for g in others[1:]:
                 interference = interference + g.mw_at[nodes]
             return em.log_success(own / (noise + interference),
                                   float(math.floor((t_to - t_from) * rate.bits_per_s + 1e-6)), rate)
+        cuts = [t_from, *inner, t_to]
         interference = np.zeros((len(cuts) - 1, own.size))
         last = len(cuts) - 1
         for g in others:  # g is on in the chunks [lo, hi): the cuts are sorted
@@ -300,7 +305,7 @@ class PhyLayer:
                 interference[lo:hi] += g.mw_at[nodes]  # (never negative outside the disk model)
         bps = rate.bits_per_s
         nbits = np.array([[math.floor((b - a) * bps + 1e-6)] for a, b in zip(cuts, cuts[1:])], dtype=float)
-        return em.log_success(own / (noise + interference), nbits, rate).sum(axis=0)
+        return np.add.reduce(em.log_success(own / (noise + interference), nbits, rate), axis=0)
 
     def _sinr_db(self, fr: Frame, sel, nodes):
         """SINR of ``fr`` at its receivers ``nodes`` (``sel``: mask or positions in ``fr.rx_idx``)
@@ -495,8 +500,7 @@ class PhyLayer:
             self._cca_from_energy(j[~ok], fr)
             j, pos = j[ok], pos[ok]
         fr.locked = j, pos
-        if j.size:
-            self._notify_mac(j)
+        if j.size:  # (their medium is busy to the SIGNAL end: no idle slot to count)
             self.rx_end[j] = fr.end_s
             self.rx_ok[j] = True
             self._busy(j, fr.end_s)
