@@ -74,7 +74,7 @@ class Station:
     cannot have changed."""
 
     def __init__(self, node, mac: "Mac"):
-        self.node, self.mac = node, mac
+        self.node, self.mac, self.env, self.phy = node, mac, mac.env, mac.phy
         self.acs = {name: AccessCategory(name, *mac.edca[name], mac.capacity) for name in AC_ORDER}
         self._acs = list(self.acs.values())
         self._timer_at = None
@@ -85,14 +85,14 @@ class Station:
 
     # -- medium ----------------------------------------------------------------------------
     def _grant_start(self):
-        phy, n = self.mac.phy, self.node
+        phy, n = self.phy, self.node
         rx = phy.rx_end.item(n)
-        if not phy.rx_ok.item(n) and rx <= self.mac.env.now:
+        if not phy.rx_ok.item(n) and rx <= self.env.now:
             rx += EIFS_NO_DIFS_S
         return max(rx, phy.cca_end.item(n), phy.tx_end.item(n)) + SIFS_S
 
     def _busy(self):
-        phy, n, now = self.mac.phy, self.node, self.mac.env.now
+        phy, n, now = self.phy, self.node, self.env.now
         return phy.rx_end.item(n) > now or phy.tx_end.item(n) > now or phy.cca_end.item(n) > now
 
     @staticmethod
@@ -104,7 +104,7 @@ class Station:
         slots left keeps its backoff start, which only matters through max() with later grants)."""
         if not self.pending:
             return
-        now, pending = self.mac.env.now, False
+        now, pending = self.env.now, False
         for ac in self._acs:
             if ac.slots:
                 if grant is None:
@@ -132,7 +132,7 @@ class Station:
 
     def _draw_backoff(self, ac):
         ac.slots = int(self.mac.rng.integers(0, ac.cw + 1))
-        ac.backoff_start = self.mac.env.now
+        ac.backoff_start = self.env.now
         self._refresh_pending()
 
     # -- access ----------------------------------------------------------------------------
@@ -153,17 +153,20 @@ class Station:
                 self._draw_backoff(ac)
             else:
                 ac.backoff_start = env.now
-        self._request(ac, grant)
+        self._request(ac, grant, counted=True)
 
-    def _request(self, ac, grant=None):
+    def _request(self, ac, grant=None, counted=False):
+        """Request access for ``ac``; ``counted``: the backoffs were counted down to now (and a
+        backoff drawn since only while the medium is busy)."""
         if grant is None:
             grant = self._grant_start()
         start = grant + ac.aifsn * SLOT_S
         if ac.backoff_start > start:  # align a recent backoff start to the next slot boundary
             ac.backoff_start = start + (int((ac.backoff_start - start) / SLOT_S + 1e-6) + 1) * SLOT_S
-        self.update_backoff(grant)
+        if not counted:
+            self.update_backoff(grant)
         ac.requested = True
-        self._refresh_pending()
+        self._set_pending(True)
         self._grant_and_restart(grant)
 
     def _grant_and_restart(self, grant):
@@ -173,11 +176,11 @@ class Station:
 
     def _grant(self, grant) -> bool:
         """Hand the frame of the AC whose backoff has ended to the PHY; whether one was sent."""
-        due = self.mac.env.now + _EPS
+        now = self.env.now
+        due = now + _EPS
         ready = [ac for ac in self._acs if ac.requested and self._backoff_end(ac, grant) <= due]
         if not ready:
             return False
-        now = self.mac.env.now
         while ready:
             winner = ready.pop(0)
             pending = self._dequeue(winner)
@@ -191,15 +194,16 @@ class Station:
                 loser.requested = False
                 loser.cw = min(2 * (loser.cw + 1) - 1, loser.cw_max)
                 self._draw_backoff(loser)
+            self._refresh_pending()
             self.mac.transmit(self.node, pending)
             for loser in ready:
                 self._request(loser)
-            self._restart_timer(self._grant_start())
+            self._restart_timer()
             return True
         return False
 
     def _dequeue(self, ac):
-        now, trace = self.mac.env.now, self.mac.trace
+        now, trace = self.env.now, self.mac.trace
         while ac.queue:
             p = ac.queue.popleft()
             if now - p.enqueued_s <= self.mac.max_delay_s:
@@ -207,11 +211,13 @@ class Station:
             trace.event(Kind.QUEUE_DROP, now, self.node, p.wsm.source, p.wsm.serial, reason=Reason.EXPIRED)
         return None
 
-    def _restart_timer(self, grant):
-        now = self.mac.env.now
+    def _restart_timer(self, grant=None):
+        now = self.env.now
         when = None
         for ac in self._acs:
             if ac.requested:
+                if grant is None:
+                    grant = self._grant_start()
                 end = self._backoff_end(ac, grant)
                 if end > now + _EPS and (when is None or end < when):
                     when = end
@@ -222,7 +228,7 @@ class Station:
         self._timer_at = when
         self._timer_token += 1
         token = self._timer_token
-        self.mac.env.schedule(Call(lambda _ev: self._timeout(token)), NORMAL, when - now)
+        self.env.schedule(Call(lambda _ev: self._timeout(token)), NORMAL, when - now)
 
     def _timeout(self, token):
         if token != self._timer_token:

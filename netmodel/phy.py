@@ -127,8 +127,9 @@ class Links:
 
     def alone(self, p: PhyParams):
         """A frame that no other overlaps, at the end of its detection window on all receivers:
-        (nodes, positions) detecting it, positions not detecting it, nodes where it alone reaches
-        the CCA level, and its SINR at each receiver (dB)."""
+        (nodes, positions) detecting it, positions not detecting it, the nodes made CCA busy (those
+        where it alone reaches the CCA level, then those detecting it) with a mask of the latter,
+        and its SINR at each receiver (dB)."""
         if self._alone is None:
             mw, noise = self.rx_mw, p.noise_mw
             # the expressions of the general case with the total power equal to the frame's own
@@ -137,7 +138,9 @@ class Links:
             else:
                 ok = np.ones(mw.size, bool)
             pos = ok.nonzero()[0]
-            self._alone = ((self.rx_idx[pos], pos), (~ok).nonzero()[0], self.rx_idx[~ok & (mw >= p.cca_mw)],
+            loud = self.rx_idx[~ok & (mw >= p.cca_mw)]
+            self._alone = ((self.rx_idx[pos], pos), (~ok).nonzero()[0], np.concatenate([loud, self.rx_idx[pos]]),
+                           np.r_[np.zeros(loud.size, bool), np.ones(pos.size, bool)],
                            10 * np.log10(mw / (noise + np.maximum(mw - mw, 0.0))))
         return self._alone
 
@@ -190,6 +193,7 @@ class PhyLayer:
         self.env, self.n, self.p, self.trace, self.rng = env, n, params, trace, rng
         self._trace_failed = trace.wants(Kind.RX_FAILED)
         self._trace_ok = trace.wants(Kind.RX_OK)
+        self._trace_end = trace.wants(Kind.TX_END)
         self._near2 = (2.0 * reach_m) ** 2  # frames from senders farther apart share no receiver
         self.ideal = ideal  # disk model: every frame in range is received unless transmitting
         self.mac = None
@@ -215,7 +219,7 @@ class PhyLayer:
         # busy-time accounting inside busy_window_s: TX/RX/CCA intervals (nodes, start, end), TX alone
         self.window = busy_window_s
         self._busy_log: list[tuple] = []
-        self.tx_s = f(0.0)
+        self._tx_s = [0.0] * n
 
     # -- medium state seen by the MAC --------------------------------------------------------
     def _busy(self, idx, until):
@@ -349,8 +353,8 @@ class PhyLayer:
         self.rx_ok[sender] = True
         self._busy_log.append((sender, now, fr.end_s))
         w0, w1 = self.window
-        self.tx_s[sender] += max(0.0, min(fr.end_s, w1) - max(now, w0))
-        call_at(self.env, 0, lambda _ev: self._stage_start(fr), URGENT)  # where a process would start
+        self._tx_s[sender] += max(0.0, min(fr.end_s, w1) - max(now, w0))
+        self.env.schedule(Call(lambda _ev: self._stage_start(fr)), URGENT, 0)  # where a process would start
         return fr
 
     def _abort_at_sender(self, sender: int):
@@ -393,13 +397,15 @@ class PhyLayer:
         for g in fr.peers[:-1]:  # (fr itself is the last one)
             g.peers.append(fr)
         r, mw = fr.rx_idx, fr.rx_mw
-        self.total_mw[r] += mw
-        self.n_on_air[r] += 1
-        if len(fr.peers) == 1 and not self._starting and not self.ideal:
-            # no frame that shares a receiver is on the air, nor any receiver transmitting
-            self.det_frame[r], self.det_mw[r] = fr.id, mw
-            fr.win = None
-            return
+        if len(fr.peers) == 1:  # no frame that shares a receiver is on the air
+            self.total_mw[r], self.n_on_air[r] = mw, 1
+            if not self._starting and not self.ideal:  # nor is any receiver transmitting
+                self.det_frame[r], self.det_mw[r] = fr.id, mw
+                fr.win = None
+                return
+        else:
+            self.total_mw[r] += mw
+            self.n_on_air[r] += 1
         if self.ideal:
             transmitting = self.tx_end[r] > now
             fr.mw_at[r[transmitting]] *= -1.0  # marks a receiver that cannot hear this frame
@@ -471,12 +477,12 @@ class PhyLayer:
         r = fr.rx_idx
         self.det_frame[r], self.det_mw[r] = -1, 0.0
         fr.win = _NOBODY
-        fr.locked, undetected, loud, _ = fr.links.alone(self.p)
+        fr.locked, undetected, busy, locked, _ = fr.links.alone(self.p)
         if undetected.size and self._trace_failed:
             self._drop(fr, undetected, Reason.PREAMBLE_NOT_DETECTED)
-        if loud.size:
-            self._extend_cca(loud, fr.end_s)
-        self._lock(fr)
+        if busy.size:  # CCA busy while its energy lasts, or to the SIGNAL end where locked
+            self.lock_frame[fr.locked[0]] = fr.id
+            self._extend_cca(busy, np.where(locked, fr.start_s + HEADER_S, fr.end_s))
 
     def _lock(self, fr: Frame):
         k = fr.locked[0]
@@ -508,8 +514,8 @@ class PhyLayer:
     def _end(self, fr: Frame):
         del self.active[fr.id]
         fr.on_air = False
-        now = self.env.now
-        self.trace.event(Kind.TX_END, now, fr.sender, fr.wsm.source, fr.wsm.serial)
+        if self._trace_end:
+            self.trace.event(Kind.TX_END, self.env.now, fr.sender, fr.wsm.source, fr.wsm.serial)
         j, pos = self._still(self.lock_frame, fr, fr.locked) if fr.unlocked else fr.locked
         if j.size:
             self.lock_frame[j] = -1
@@ -532,6 +538,9 @@ class PhyLayer:
 
     def _off_air(self, fr: Frame):
         r = fr.rx_idx
+        if len(fr.peers) == 1:  # it was alone at its receivers
+            self.total_mw[r], self.n_on_air[r] = 0.0, 0
+            return
         self.total_mw[r] -= fr.rx_mw
         self.n_on_air[r] -= 1
         self.total_mw[r[self.n_on_air[r] == 0]] = 0.0
@@ -553,7 +562,7 @@ class PhyLayer:
         """The receivers ``nodes`` (positions ``pos`` in ``fr.rx_idx``) decoded ``fr``."""
         if self._trace_ok:
             self.trace.events(Kind.RX_OK, self.env.now, nodes, fr.wsm.source, fr.wsm.serial, fr.rx_dbm[pos],
-                              fr.links.alone(self.p)[3][pos] if len(fr.peers) == 1 and not self.ideal
+                              fr.links.alone(self.p)[4][pos] if len(fr.peers) == 1 and not self.ideal
                               else self._sinr_db(fr, pos, nodes), self.env.now - fr.wsm.generated_s,
                               sender=fr.sender, hops=fr.wsm.hop_count + 1)
         self.mac.received(nodes, fr)
@@ -577,7 +586,7 @@ class PhyLayer:
             keep = end > start
             busy = union_length_per_node(nodes[keep], start[keep], end[keep], self.n)
         span = w1 - w0
-        return (busy - self.tx_s) / span, busy / span
+        return (busy - np.array(self._tx_s)) / span, busy / span
 
 
 def union_length_per_node(nodes, start, end, n):
