@@ -11,6 +11,8 @@ import numpy as np
 
 from .propagation import Disk, NakagamiFading
 
+ALL_PAIRS_MAX_N = 64
+"""Networks up to this size get the links of all senders at once after a position update."""
 FADE_MARGIN_DB = 15.0
 """Fading gain above the mean ignored when culling (P < 1e-4 for Nakagami m >= 0.75)."""
 
@@ -45,14 +47,25 @@ class Channel:
         return len(self.positions_m)
 
     def candidates(self, sender: int):
-        """(indices, distances in m, path loss in dB) of the nodes within reach of ``sender``."""
+        """(indices, distances in m, path loss in dB) of the nodes within reach of ``sender``.
+
+        With at most ``ALL_PAIRS_MAX_N`` nodes those of every sender are computed together (one
+        path-loss evaluation per position update)."""
         hit = self._cache.get(sender)
         if hit is None:
-            d = np.hypot(*(self.positions_m - self.positions_m[sender]).T)
-            idx = np.nonzero(d <= self.reach_m)[0]
-            idx = idx[idx != sender]
-            hit = (idx, d[idx], self.path_loss.loss_db(d[idx]))
-            self._cache[sender] = hit
+            senders = np.arange(self.n) if self.n <= ALL_PAIRS_MAX_N else np.array([sender])
+            pos = self.positions_m
+            d = np.hypot(pos[:, 0] - pos[senders, 0][:, None], pos[:, 1] - pos[senders, 1][:, None])
+            reached = d <= self.reach_m
+            reached[np.arange(senders.size), senders] = False
+            rows, idx = np.nonzero(reached)
+            dist = d[rows, idx]
+            loss = self.path_loss.loss_db(dist)
+            bounds = np.searchsorted(rows, np.arange(senders.size + 1))
+            for k, s in enumerate(senders.tolist()):
+                lo, hi = bounds[k], bounds[k + 1]
+                self._cache[s] = (idx[lo:hi], dist[lo:hi], loss[lo:hi])
+            hit = self._cache[sender]
         return hit
 
     def links(self, sender: int, tx_power_dbm: float, rng: np.random.Generator):

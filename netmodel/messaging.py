@@ -132,14 +132,14 @@ class Messaging:
     # -- forwarding --------------------------------------------------------------------------
     def _distance_m(self, a: int, b: int) -> float:
         pos = self.net.channel.positions_m
-        return float(np.hypot(*(pos[a] - pos[b])))
+        return float(np.hypot(pos[a, 0] - pos[b, 0], pos[a, 1] - pos[b, 1]))
 
     def _schedule_forward(self, node, wsm, sender) -> None:
         r = self.relay
         if r.policy == "none" or wsm.hop_count + 1 >= r.max_hops or node == wsm.source:
             return
         pos = self.net.channel.positions_m
-        if r.direction == "backward" and not pos[wsm.source][0] > pos[node][0]:
+        if r.direction == "backward" and not pos[wsm.source, 0] > pos[node, 0]:
             return
         d = self._distance_m(node, sender)
         if r.policy == "flooding":

@@ -131,17 +131,17 @@ class Links:
         where it alone reaches the CCA level, then those detecting it) with a mask of the latter,
         and its SINR at each receiver (dB)."""
         if self._alone is None:
-            mw, noise = self.rx_mw, p.noise_mw
-            # the expressions of the general case with the total power equal to the frame's own
+            mw = self.rx_mw
+            snr = mw / (p.noise_mw + np.maximum(mw - mw, 0.0))  # the general expressions, total = own power
             if p.preamble_detection:
-                ok = ((mw / (noise + np.maximum(mw - mw, 0.0))) >= p.preamble_snr) & (self.rx_dbm >= p.preamble_rssi_dbm)
+                ok = (snr >= p.preamble_snr) & (self.rx_dbm >= p.preamble_rssi_dbm)
             else:
                 ok = np.ones(mw.size, bool)
             pos = ok.nonzero()[0]
             loud = self.rx_idx[~ok & (mw >= p.cca_mw)]
-            self._alone = ((self.rx_idx[pos], pos), (~ok).nonzero()[0], np.concatenate([loud, self.rx_idx[pos]]),
-                           np.r_[np.zeros(loud.size, bool), np.ones(pos.size, bool)],
-                           10 * np.log10(mw / (noise + np.maximum(mw - mw, 0.0))))
+            busy = np.concatenate([loud, self.rx_idx[pos]])
+            self._alone = ((self.rx_idx[pos], pos), (~ok).nonzero()[0], busy, np.arange(busy.size) >= loud.size,
+                           10 * np.log10(snr))
         return self._alone
 
 
