@@ -56,6 +56,9 @@ class Messaging:
         self.on_deliver = on_deliver
         # with one hop and no impairment every receiver gets one copy: verdicts by whole frames
         self._one_hop = relay.policy == "none" and not self.impairment.active
+        # ... and then nothing to record or hand over: receptions need no verdict
+        self._silent = self._one_hop and on_deliver is None and not any(
+            self.trace.wants(k) for k in (Kind.STALE_DROPPED, Kind.BUDGET_DROPPED, Kind.DELIVERED))
         self.filters = None if self._one_hop else [DuplicateFilter(relay.dedup_window_s)
                                                    for _ in range(net.n)]
         self._pending: dict[tuple[int, int, int], tuple[int, float]] = {}  # -> (heard from, d)
@@ -68,6 +71,8 @@ class Messaging:
     # -- reception ---------------------------------------------------------------------------
     def received(self, nodes, frame) -> None:
         """The MAC of each of ``nodes`` decoded ``frame`` now."""
+        if self._silent:
+            return
         now, wsm = self.env.now, frame.wsm
         hops = wsm.hop_count + 1
         if self._one_hop:

@@ -43,13 +43,14 @@ class Network:
         self.phy = PhyLayer(env, n, PhyParams.from_config(radio), self.trace, self.rng,
                             busy_window_s, ideal=isinstance(path_loss, Disk), reach_m=self.channel.reach_m)
         self.mac = Mac(env, n, config.mac, config.profile, self.phy, self.trace, self.rng,
-                       self._transmit, self._deliver)
+                       self._transmit, None)  # (delivers to the messaging layer, set below)
         self.phy.mac = self.mac
         self.phy.links_cached = self.channel.fading is None
         self.serials = SerialCounter()
         relay_rng, impairment_rng = self.rng.spawn(2)  # the radio's random stream stays the same
         self.messaging = Messaging(self, config.relay, config.budget, config.impairment, relay_rng,
                                    impairment_rng, on_deliver)
+        self.mac.deliver = self.messaging.received
 
     @property
     def n(self) -> int:
@@ -93,9 +94,6 @@ class Network:
             self.trace.events(Kind.RX_FAILED, now, weak_idx, wsm.source, wsm.serial, weak_dbm,
                               reason=Reason.BELOW_SENSITIVITY, sender=node, hops=wsm.hop_count + 1)
         self.phy.transmit(node, wsm, self.rate, pending.psdu_bytes, (idx, rx_dbm), self.channel.positions_m[node])
-
-    def _deliver(self, nodes, fr):
-        self.messaging.received(nodes, fr)
 
     def busy_ratio(self):
         """Per-node (RX + CCA busy, including own TX) shares of the busy window, up to now."""

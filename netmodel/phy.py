@@ -462,15 +462,16 @@ class PhyLayer:
             n_ok = j.size
         if n_ok == j.size:
             fr.locked = j, pos
-        else:
-            fr.locked = j[ok], pos[ok]
-            if self._trace_failed:
-                self._drop(fr, pos[~ok], Reason.PREAMBLE_NOT_DETECTED)
-            loud = ~ok & (total >= p.cca_mw)  # not detected: busy while the energy lasts
-            if np.count_nonzero(loud):
-                loud = j[loud]
-                self._extend_cca(loud, self._energy_busy_until(loud, fr))
-        self._lock(fr)
+            self._lock(fr)
+            return
+        fr.locked = j[ok], pos[ok]
+        if self._trace_failed:
+            self._drop(fr, pos[~ok], Reason.PREAMBLE_NOT_DETECTED)
+        self.lock_frame[fr.locked[0]] = fr.id
+        # locked: CCA busy to the SIGNAL end; not detected: while the energy lasts where it reaches the level
+        loud = total >= p.cca_mw
+        until = fr.start_s + HEADER_S if not np.count_nonzero(loud) else self._energy_busy_until(j, fr)
+        self._extend_cca(j, np.where(ok, fr.start_s + HEADER_S, np.where(loud, until, self.env.now)))
 
     def _end_window_alone(self, fr: Frame):
         """``_end_window`` of a frame detected by all its receivers that no other frame overlaps."""
