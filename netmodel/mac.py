@@ -169,13 +169,17 @@ class Station:
         self._set_pending(True)
         self._grant_and_restart(grant)
 
-    def _grant_and_restart(self, grant):
-        """Transmit if an AC's backoff has ended, and time the next backoff end."""
-        if not self._grant(grant):
+    def _grant_and_restart(self, grant, timer=False):
+        """Transmit if an AC's backoff has ended, and time the next backoff end (``timer``: in the
+        callback of a backoff timer)."""
+        if not self._grant(grant, timer):
             self._restart_timer(grant)
 
-    def _grant(self, grant) -> bool:
-        """Hand the frame of the AC whose backoff has ended to the PHY; whether one was sent."""
+    def _grant(self, grant, timer=False) -> bool:
+        """Hand the frame of the AC whose backoff has ended to the PHY; whether one was sent.
+
+        In a timer callback, without an internal collision, nothing else happens before the frame
+        starts: the PHY may start it at once instead of through an event."""
         now = self.env.now
         due = now + _EPS
         ready = [ac for ac in self._acs if ac.requested and self._backoff_end(ac, grant) <= due]
@@ -195,7 +199,7 @@ class Station:
                 loser.cw = min(2 * (loser.cw + 1) - 1, loser.cw_max)
                 self._draw_backoff(loser)
             self._refresh_pending()
-            self.mac.transmit(self.node, pending)
+            self.mac.transmit(self.node, pending, timer and not ready)
             for loser in ready:
                 self._request(loser)
             self._restart_timer()
@@ -236,7 +240,7 @@ class Station:
         self._timer_at = None
         grant = self._grant_start()
         self.update_backoff(grant)
-        self._grant_and_restart(grant)
+        self._grant_and_restart(grant, timer=True)
 
     def tx_ended(self):
         """Channel released after a broadcast: reset CW, post-transmission backoff, next frame."""
@@ -258,7 +262,7 @@ class Mac:
         self.capacity = mac_config.queue_capacity
         self.max_delay_s = mac_config.queue_max_delay_s
         self.eifs = mac_config.eifs
-        self.transmit = transmit  # (node, Pending) -> None
+        self.transmit = transmit  # (node, Pending, start at once) -> None
         self.deliver = deliver  # (nodes, frame) -> None
         self.pending = np.zeros(n, bool)
         self.stations = [Station(i, self) for i in range(n)]

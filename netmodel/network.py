@@ -85,7 +85,7 @@ class Network:
         msdu = wsm.wire_bytes if mac.wsmp_header else wsm.payload_bytes
         self.mac.stations[node].enqueue(access_category or mac.access_category, wsm, frames.psdu_bytes(msdu))
 
-    def _transmit(self, node, pending):
+    def _transmit(self, node, pending, at_once=False):
         wsm, now = pending.wsm, self.env.now
         idx, rx_dbm, _dist, weak_idx, weak_dbm = self.channel.links(node, wsm.tx_power_dbm, self.rng)
         self.trace.event(Kind.TX_START, now, node, wsm.source, wsm.serial, delay_s=now - pending.enqueued_s,
@@ -93,7 +93,8 @@ class Network:
         if weak_idx.size:
             self.trace.events(Kind.RX_FAILED, now, weak_idx, wsm.source, wsm.serial, weak_dbm,
                               reason=Reason.BELOW_SENSITIVITY, sender=node, hops=wsm.hop_count + 1)
-        self.phy.transmit(node, wsm, self.rate, pending.psdu_bytes, (idx, rx_dbm), self.channel.positions_m[node])
+        self.phy.transmit(node, wsm, self.rate, pending.psdu_bytes, (idx, rx_dbm), self.channel.positions_m[node],
+                          at_once)
 
     def busy_ratio(self):
         """Per-node (RX + CCA busy, including own TX) shares of the busy window, up to now."""

@@ -326,8 +326,12 @@ class PhyLayer:
                               sender=fr.sender, hops=fr.wsm.hop_count + 1)
 
     # -- a frame on the air --------------------------------------------------------------------
-    def transmit(self, sender: int, wsm, rate: airtime.OfdmRate, psdu_bytes: int, links, position_m=(0.0, 0.0)):
-        """Put a frame on the air now; ``links`` = (rx indices, rx dBm) from the Channel."""
+    def transmit(self, sender: int, wsm, rate: airtime.OfdmRate, psdu_bytes: int, links, position_m=(0.0, 0.0),
+                 at_once=False):
+        """Put a frame on the air now; ``links`` = (rx indices, rx dBm) from the Channel.
+
+        Its start stage runs in an urgent event, where a SimPy process would start, or at once
+        when the caller guarantees that nothing would run before that event (``at_once``)."""
         now = self.env.now
         duration = self._airtime_s.get((psdu_bytes, rate.mbps))
         if duration is None:
@@ -346,7 +350,6 @@ class PhyLayer:
         fr = Frame(self._next_id, sender, now, now + duration, rate, wsm, rx_idx, rx_dbm, lk.rx_mw,
                    lk.mw_at.copy() if self.ideal else lk.mw_at, float(position_m[0]), float(position_m[1]), lk, lone)
         self._next_id += 1
-        self._starting += 1
         self._abort_at_sender(sender)
         self.mac.stations[sender].update_backoff()
         self.tx_end[sender] = fr.end_s
@@ -354,7 +357,11 @@ class PhyLayer:
         self._busy_log.append((sender, now, fr.end_s))
         w0, w1 = self.window
         self._tx_s[sender] += max(0.0, min(fr.end_s, w1) - max(now, w0))
-        self.env.schedule(Call(lambda _ev: self._stage_start(fr)), URGENT, 0)  # where a process would start
+        if at_once:
+            self._stage_start(fr)
+        else:
+            self._starting += 1
+            self.env.schedule(Call(lambda _ev: self._started(fr)), URGENT, 0)
         return fr
 
     def _abort_at_sender(self, sender: int):
@@ -372,8 +379,11 @@ class PhyLayer:
                 ofr.mw_at[sender] = -abs(ofr.mw_at[sender])
 
     # stages of a frame on the air, scheduled exactly as the timeouts of a SimPy process would be
-    def _stage_start(self, fr: Frame):
+    def _started(self, fr: Frame):
         self._starting -= 1
+        self._stage_start(fr)
+
+    def _stage_start(self, fr: Frame):
         self._start(fr)
         if self.ideal:
             self.env.schedule(Call(lambda _ev: self._end_ideal(fr)), NORMAL, fr.end_s - fr.start_s)
