@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .phy import call_at
+from .phy import NORMAL, Call
 from .trace import Kind, Reason
 
 SLOT_S = 13e-6
@@ -68,39 +68,43 @@ class AccessCategory:
 
 
 class Station:
-    """The EDCA MAC of one node; reads the medium state of its node from the PhyLayer arrays."""
+    """The EDCA MAC of one node; reads the medium state of its node from the PhyLayer arrays.
+
+    ``grant`` arguments are the current ``_grant_start()`` (s), passed on while the medium state
+    cannot have changed."""
 
     def __init__(self, node, mac: "Mac"):
-        self.node, self.mac = node, mac
+        self.node, self.mac, self.env, self.phy = node, mac, mac.env, mac.phy
         self.acs = {name: AccessCategory(name, *mac.edca[name], mac.capacity) for name in AC_ORDER}
         self._acs = list(self.acs.values())
         self._timer_at = None
         self._timer_token = 0
-        for ac in self.acs.values():
+        self.pending = False  # some AC has slots to count down or is requested (mirrored in mac.pending)
+        for ac in self._acs:
             self._draw_backoff(ac)
 
     # -- medium ----------------------------------------------------------------------------
     def _grant_start(self):
-        phy, n = self.mac.phy, self.node
+        phy, n = self.phy, self.node
         rx = phy.rx_end.item(n)
-        if not phy.rx_ok.item(n) and rx <= self.mac.env.now:
+        if not phy.rx_ok.item(n) and rx <= self.env.now:
             rx += EIFS_NO_DIFS_S
         return max(rx, phy.cca_end.item(n), phy.tx_end.item(n)) + SIFS_S
 
     def _busy(self):
-        phy, n, now = self.mac.phy, self.node, self.mac.env.now
+        phy, n, now = self.phy, self.node, self.env.now
         return phy.rx_end.item(n) > now or phy.tx_end.item(n) > now or phy.cca_end.item(n) > now
 
-    def _backoff_start(self, ac, grant):
-        return max(ac.backoff_start, grant + ac.aifsn * SLOT_S)
+    @staticmethod
+    def _backoff_end(ac, grant):
+        return max(ac.backoff_start, grant + ac.aifsn * SLOT_S) + ac.slots * SLOT_S
 
-    def _backoff_end(self, ac, grant):
-        return self._backoff_start(ac, grant) + ac.slots * SLOT_S
-
-    def update_backoff(self):
+    def update_backoff(self, grant=None):
         """Count down the idle slots elapsed so far (ns-3 ``UpdateBackoff``; an AC without
         slots left keeps its backoff start, which only matters through max() with later grants)."""
-        now, grant = self.mac.env.now, None
+        if not self.pending:
+            return
+        now, pending = self.env.now, False
         for ac in self._acs:
             if ac.slots:
                 if grant is None:
@@ -110,7 +114,8 @@ class Station:
                     n = min(int((now - start) / SLOT_S + 1e-6) + 1, ac.slots)
                     ac.slots -= n
                     ac.backoff_start = start + n * SLOT_S
-        self._refresh_pending()
+            pending = pending or bool(ac.slots) or ac.requested
+        self._set_pending(pending)
 
     def _refresh_pending(self):
         pending = False
@@ -118,11 +123,16 @@ class Station:
             if ac.slots or ac.requested:
                 pending = True
                 break
-        self.mac.pending[self.node] = pending
+        self._set_pending(pending)
+
+    def _set_pending(self, pending: bool):
+        if pending is not self.pending:
+            self.pending = pending
+            self.mac.pending[self.node] = pending
 
     def _draw_backoff(self, ac):
         ac.slots = int(self.mac.rng.integers(0, ac.cw + 1))
-        ac.backoff_start = self.mac.env.now
+        ac.backoff_start = self.env.now
         self._refresh_pending()
 
     # -- access ----------------------------------------------------------------------------
@@ -136,27 +146,45 @@ class Station:
         trace.event(Kind.ENQUEUED, env.now, self.node, wsm.source, wsm.serial)
         if ac.requested or ac.granted:
             return
-        self.update_backoff()
+        grant = self._grant_start()
+        self.update_backoff(grant)
         if not had_frames and ac.slots == 0:
             if self._busy():
                 self._draw_backoff(ac)
             else:
                 ac.backoff_start = env.now
-        self._request(ac)
+        self._request(ac, grant, counted=True)
 
-    def _request(self, ac):
-        grant = self._grant_start() + ac.aifsn * SLOT_S
-        if ac.backoff_start > grant:  # align a recent backoff start to the next slot boundary
-            ac.backoff_start = grant + (int((ac.backoff_start - grant) / SLOT_S + 1e-6) + 1) * SLOT_S
-        self.update_backoff()
+    def _request(self, ac, grant=None, counted=False):
+        """Request access for ``ac``; ``counted``: the backoffs were counted down to now (and a
+        backoff drawn since only while the medium is busy)."""
+        if grant is None:
+            grant = self._grant_start()
+        start = grant + ac.aifsn * SLOT_S
+        if ac.backoff_start > start:  # align a recent backoff start to the next slot boundary
+            ac.backoff_start = start + (int((ac.backoff_start - start) / SLOT_S + 1e-6) + 1) * SLOT_S
+        if not counted:
+            self.update_backoff(grant)
         ac.requested = True
-        self._refresh_pending()
-        self._grant()
-        self._restart_timer()
+        self._set_pending(True)
+        self._grant_and_restart(grant)
 
-    def _grant(self):
-        now, grant = self.mac.env.now, self._grant_start()
-        ready = [ac for ac in self.acs.values() if ac.requested and self._backoff_end(ac, grant) <= now + _EPS]
+    def _grant_and_restart(self, grant, timer=False):
+        """Transmit if an AC's backoff has ended, and time the next backoff end (``timer``: in the
+        callback of a backoff timer)."""
+        if not self._grant(grant, timer):
+            self._restart_timer(grant)
+
+    def _grant(self, grant, timer=False) -> bool:
+        """Hand the frame of the AC whose backoff has ended to the PHY; whether one was sent.
+
+        In a timer callback, without an internal collision, nothing else happens before the frame
+        starts: the PHY may start it at once instead of through an event."""
+        now = self.env.now
+        due = now + _EPS
+        ready = [ac for ac in self._acs if ac.requested and self._backoff_end(ac, grant) <= due]
+        if not ready:
+            return False
         while ready:
             winner = ready.pop(0)
             pending = self._dequeue(winner)
@@ -170,13 +198,16 @@ class Station:
                 loser.requested = False
                 loser.cw = min(2 * (loser.cw + 1) - 1, loser.cw_max)
                 self._draw_backoff(loser)
-            self.mac.transmit(self.node, pending)
+            self._refresh_pending()
+            self.mac.transmit(self.node, pending, timer and not ready)
             for loser in ready:
                 self._request(loser)
-            return
+            self._restart_timer()
+            return True
+        return False
 
     def _dequeue(self, ac):
-        now, trace = self.mac.env.now, self.mac.trace
+        now, trace = self.env.now, self.mac.trace
         while ac.queue:
             p = ac.queue.popleft()
             if now - p.enqueued_s <= self.mac.max_delay_s:
@@ -184,31 +215,36 @@ class Station:
             trace.event(Kind.QUEUE_DROP, now, self.node, p.wsm.source, p.wsm.serial, reason=Reason.EXPIRED)
         return None
 
-    def _restart_timer(self):
-        now, grant = self.mac.env.now, self._grant_start()
-        ends = [self._backoff_end(ac, grant) for ac in self.acs.values() if ac.requested]
-        ends = [e for e in ends if e > now + _EPS]
-        if not ends:
+    def _restart_timer(self, grant=None):
+        now = self.env.now
+        when = None
+        for ac in self._acs:
+            if ac.requested:
+                if grant is None:
+                    grant = self._grant_start()
+                end = self._backoff_end(ac, grant)
+                if end > now + _EPS and (when is None or end < when):
+                    when = end
+        if when is None:
             return
-        when = min(ends)
         if self._timer_at is not None and now < self._timer_at <= when + _EPS:
             return
         self._timer_at = when
         self._timer_token += 1
         token = self._timer_token
-        call_at(self.mac.env, when - now, lambda _ev: self._timeout(token))
+        self.env.schedule(Call(lambda _ev: self._timeout(token)), NORMAL, when - now)
 
     def _timeout(self, token):
         if token != self._timer_token:
             return
         self._timer_at = None
-        self.update_backoff()
-        self._grant()
-        self._restart_timer()
+        grant = self._grant_start()
+        self.update_backoff(grant)
+        self._grant_and_restart(grant, timer=True)
 
     def tx_ended(self):
         """Channel released after a broadcast: reset CW, post-transmission backoff, next frame."""
-        for ac in self.acs.values():
+        for ac in self._acs:
             if ac.granted:
                 ac.granted = False
                 ac.cw = ac.cw_min
@@ -226,14 +262,10 @@ class Mac:
         self.capacity = mac_config.queue_capacity
         self.max_delay_s = mac_config.queue_max_delay_s
         self.eifs = mac_config.eifs
-        self.transmit = transmit  # (node, Pending) -> None
+        self.transmit = transmit  # (node, Pending, start at once) -> None
         self.deliver = deliver  # (nodes, frame) -> None
         self.pending = np.zeros(n, bool)
         self.stations = [Station(i, self) for i in range(n)]
-
-    def update_backoff(self, nodes):
-        for i in nodes:
-            self.stations[i].update_backoff()
 
     def tx_ended(self, node):
         self.stations[node].tx_ended()
