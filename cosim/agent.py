@@ -24,7 +24,7 @@ from cosim.messages import DecodeError, Tick, decode_ticks, encode
 START_TIMEOUT_S = 5.0
 """How long the agent looks for the orchestrator's liveliness token at start (s)."""
 
-_STOP, _GONE, _TICK = "stop", "gone", "tick"
+_STOP, _GONE = "stop", "gone"
 
 
 class Agent:
@@ -75,14 +75,16 @@ def run(run_id: str, agent_id: str, connect: list[str], hosts: list[VehicleHost]
             print(f"agent {agent_id}: no orchestrator for run {run_id}", file=sys.stderr)
             return 1
         session.declare_subscriber(bus.stop_key(run_id), lambda _: events.put((_STOP, b"")))
-        session.declare_subscriber(bus.tick_key(run_id, agent_id),
-                                   lambda s: events.put((_TICK, s.payload.to_bytes())))
         reply = session.declare_publisher(bus.reply_key(run_id, agent_id), express=True,
                                           congestion_control=zenoh.CongestionControl.BLOCK)
-        token = session.liveliness().declare_token(bus.alive_key(run_id, agent_id))  # ready
-        while (event := events.get())[0] == _TICK:
-            if (out := agent.answer(event[1])) is not None:
+
+        def on_tick(sample: zenoh.Sample) -> None:  # answered on zenoh's thread: no hand-over
+            if (out := agent.answer(sample.payload.to_bytes())) is not None:
                 reply.put(out)
+
+        session.declare_subscriber(bus.tick_key(run_id, agent_id), on_tick)
+        token = session.liveliness().declare_token(bus.alive_key(run_id, agent_id))  # ready
+        event = events.get()
         token.undeclare()
     if agent.dropped:
         print(f"agent {agent_id}: dropped {agent.dropped} malformed tick message(s)", file=sys.stderr)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import queue
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Collection, Iterable
 from pathlib import Path
@@ -114,7 +115,8 @@ class ZenohTransport:
         """Wall time of each step from publishing the ticks to the last reply (s)."""
         self.dropped_replies = 0
         """Replies that were undecodable or not for the step awaited (ignored)."""
-        self._events: queue.SimpleQueue[tuple[str, str, bytes]] = queue.SimpleQueue()
+        self._events: queue.SimpleQueue[tuple[str, str]] = queue.SimpleQueue()
+        self._replies_lock = threading.Lock()
         self._session: zenoh.Session | None = None
         self._token: zenoh.LivelinessToken | None = None
         self._publishers: dict[str, zenoh.Publisher] = {}
@@ -166,7 +168,8 @@ class ZenohTransport:
         by_agent: dict[str, list[Tick]] = {a: [] for a in self.agents}
         for t in ticks:
             by_agent[self._owner[t.vehicle]].append(t)
-        self._replies = {}
+        with self._replies_lock:
+            self._replies = {}
         t0 = time.perf_counter()
         for agent, agent_ticks in by_agent.items():
             self._publishers[agent].put(encode(agent_ticks))
@@ -207,10 +210,19 @@ class ZenohTransport:
     # zenoh callbacks (zenoh's threads): hand over to the waiting thread
     def _on_alive(self, sample: zenoh.Sample) -> None:
         kind = "alive" if sample.kind == zenoh.SampleKind.PUT else "gone"
-        self._events.put((kind, bus.key_leaf(sample.key_expr), b""))
+        self._events.put((kind, bus.key_leaf(sample.key_expr)))
 
     def _on_reply(self, sample: zenoh.Sample) -> None:
-        self._events.put(("reply", bus.key_leaf(sample.key_expr), sample.payload.to_bytes()))
+        """Keep a valid reply to the awaited step; wake the waiting thread once all are in."""
+        agent = bus.key_leaf(sample.key_expr)
+        replies = self._valid_replies(agent, sample.payload.to_bytes()) if agent in self.agents else None
+        with self._replies_lock:
+            if replies is None:
+                self.dropped_replies += 1
+            elif agent not in self._replies:
+                self._replies[agent] = replies
+                if len(self._replies) == len(self.agents):
+                    self._events.put(("replies", ""))
 
     def _await(self, have: Collection[str], timeout_s: float, what: str) -> None:
         """Handle events until ``have`` holds every agent; AgentLost on a loss or at the timeout."""
@@ -226,21 +238,13 @@ class ZenohTransport:
                 raise AgentLost([v for a in missing for v in self.agents[a]],
                                 f"no {what} from agent(s) {', '.join(missing)} within {timeout_s} s")
             try:
-                kind, agent, payload = self._events.get(timeout=min(POLL_S, deadline - now))
+                kind, agent = self._events.get(timeout=min(POLL_S, deadline - now))
             except queue.Empty:
                 continue
-            if agent in self.agents:
-                self._handle(kind, agent, payload)
-
-    def _handle(self, kind: str, agent: str, payload: bytes) -> None:
-        if kind == "alive":
-            self._alive.add(agent)
-        elif kind == "gone":
-            raise AgentLost(self.agents[agent], f"liveliness token of agent {agent} is gone")
-        elif (replies := self._valid_replies(agent, payload)) is not None:
-            self._replies[agent] = replies
-        else:
-            self.dropped_replies += 1
+            if kind == "alive" and agent in self.agents:
+                self._alive.add(agent)
+            elif kind == "gone" and agent in self.agents:
+                raise AgentLost(self.agents[agent], f"liveliness token of agent {agent} is gone")
 
     def _valid_replies(self, agent: str, payload: bytes) -> list[Reply] | None:
         try:
