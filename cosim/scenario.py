@@ -295,9 +295,10 @@ def builtin_names() -> list[str]:
 
 
 def read_table(source: str | Path) -> tuple[dict, str]:
-    """The TOML table of a scenario file, or of a built-in scenario by name."""
+    """The TOML table of a scenario file, or of a built-in scenario by name (a bare name that is
+    not a file, e.g. ``paper`` beside a folder called paper, is a built-in)."""
     path = Path(source)
-    if not path.suffix and not path.exists():
+    if not path.suffix and not path.is_file():
         if str(source) not in builtin_names():
             raise ScenarioError(f"scenario = {str(source)!r}: no such file or built-in scenario; "
                                 f"built-ins: {', '.join(builtin_names())}")
@@ -312,6 +313,8 @@ def read_toml(path: Path, what: str, error: type[ValueError] = ValueError) -> di
             return tomllib.load(f)
     except FileNotFoundError:
         raise error(f"{what} {str(path)!r}: file not found") from None
+    except IsADirectoryError:
+        raise error(f"{what} {str(path)!r}: is a folder, expected a TOML file") from None
     except tomllib.TOMLDecodeError as err:
         raise error(f"{what} {str(path)!r}: not valid TOML: {err}") from None
 

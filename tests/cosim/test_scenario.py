@@ -84,3 +84,12 @@ def test_platoon_spacing_is_front_to_front_and_exclusive_with_gap():
         sc.load("relay_line", ["platoon.spacing_m=3"])
     with pytest.raises(sc.ScenarioError, match="at most one of gap_m, spacing_m, equilibrium"):
         sc.load("relay_line", ["platoon.gap_m=100"])
+
+
+def test_a_builtin_name_beside_a_folder_of_that_name_is_the_builtin(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "paper").mkdir()  # e.g. the results folder of an earlier study
+    assert sc.load("paper").name == "paper"
+    (tmp_path / "runs.toml").mkdir()
+    with pytest.raises(sc.ScenarioError, match="is a folder, expected a TOML file"):
+        sc.load("runs.toml")
