@@ -72,8 +72,16 @@ def run(out: Path, quick: bool = False, workers: int | None = None, scheduler: s
         sel = [r for r in good if (r[N], r[RATE], r[SIZE]) == (n, rate, size)]
         body.append([n, f"{rate:g}", size, len(sel)] + [fmt(*mean_ci(values(sel, c)), digits=d)
                                                         for c, (_, d) in COLUMNS.items()])
+    spread = []
+    for n in sorted({r[N] for r in good}):
+        rmse = values([r for r in good if r[N] == n], "alpha_rmse_mean")
+        spread.append(f"{n} vehicles: {np.nanmin(rmse):.4f}–{np.nanmax(rmse):.4f}")
     sections = [
-        "## Load against delivery and alpha_T\n\n" + md_table(
+        "## Load against delivery and alpha_T\n\n"
+        "Mean alpha_T RMSE of the followers over every rate and payload, by platoon size: "
+        + "; ".join(spread) + ". A follower knows only the vehicles ahead that it hears (the scenario"
+        " has no relays) while the oracle uses all of them, so the platoon's length, not the load,"
+        " sets most of the error where the spread across rates and payloads is small.\n\n" + md_table(
             ["vehicles", "rate [Hz]", "payload [B]", "runs"] + [label for label, _ in COLUMNS.values()], body)
         + "\n\nPDR over all (generated beacon, other vehicle) pairs, so it falls with the platoon's length"
           " as well as with load; the busy ratio counts RX, CCA-busy and own TX time.",
