@@ -36,7 +36,7 @@ def specs(quick: bool) -> list[SweepSpec]:
                       {SPACING: [100.0, 300.0, 500.0, 700.0], RANGE: [300.0, 750.0, 1500.0], POLICY: policies,
                        N: [5, 10]}, name="disk"),
             SweepSpec("relay_line", (1, 2), fixed,
-                      {SPACING: [100.0, 300.0, 500.0, 700.0], MODEL: ["two-ray-interference", "log-distance"],
+                      {SPACING: [100.0, 300.0, 500.0, 700.0], MODEL: ["two-ray-interference", "friis"],
                        POLICY: policies, N: [5, 10]}, name="physical")]
 
 
@@ -57,23 +57,27 @@ def _radio(r: dict) -> str:
 
 
 def _figure(out: Path, rows: list[dict]) -> str:
+    """One row of panels per radio (delivery, hops, p95 delay against spacing); colour = policy,
+    line style = number of vehicles."""
     import matplotlib.pyplot as plt
 
     shown = (f"{TAIL}.delivered_ratio", f"{TAIL}.hops_max", f"{TAIL}.delay_ms.p95")
-    fig, axes = plt.subplots(1, 3, figsize=(16, 4.8), dpi=110)
-    curves = sorted({(_radio(r), r[POLICY], r[N]) for r in rows})
-    for radio, policy, n in curves:
-        sel = [r for r in rows if (_radio(r), r[POLICY], r[N]) == (radio, policy, n)]
-        xs = sorted({r[SPACING] for r in sel})
-        for ax, column in zip(axes, shown):
-            m = [mean_ci(values([r for r in sel if r[SPACING] == x], column))[0] for x in xs]
-            ax.plot(xs, m, marker="o", ls={"none": ":", "flooding": "-", "distance": "--"}[policy],
-                    label=f"{radio}, {policy}, n={n}")
-    for ax, column in zip(axes, shown):
-        ax.set(xlabel="spacing (front to front) [m]", ylabel=COLUMNS[column][0])
-        ax.grid(alpha=0.3)
-    axes[2].axhline(WORST_CASE_LIMIT_MS, color="k", lw=0.8, ls=":")
-    axes[0].legend(fontsize=6, ncol=2)
+    radios = sorted({_radio(r) for r in rows})
+    sizes = sorted({r[N] for r in rows})
+    fig, axes = plt.subplots(len(radios), 3, figsize=(15, 3.2 * len(radios)), dpi=100, squeeze=False)
+    for row_axes, radio in zip(axes, radios):
+        for policy, colour in (("none", "C7"), ("flooding", "C0"), ("distance", "C3")):
+            for n, style in zip(sizes, ("-", "--", ":", "-.")):
+                sel = [r for r in rows if _radio(r) == radio and r[POLICY] == policy and r[N] == n]
+                xs = sorted({r[SPACING] for r in sel})
+                for ax, column in zip(row_axes, shown):
+                    m = [mean_ci(values([r for r in sel if r[SPACING] == x], column))[0] for x in xs]
+                    ax.plot(xs, m, color=colour, ls=style, marker="o", ms=3, label=f"{policy}, n={n}")
+        for ax, column in zip(row_axes, shown):
+            ax.set(title=f"{radio}: {COLUMNS[column][0]}", xlabel="spacing (front to front) [m]")
+            ax.grid(alpha=0.3)
+        row_axes[2].axhline(WORST_CASE_LIMIT_MS, color="k", lw=0.8, ls=":")
+    axes[0][0].legend(fontsize=7)
     return save(fig, out, "relay")
 
 
