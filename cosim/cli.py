@@ -48,9 +48,10 @@ def _run(args: argparse.Namespace) -> int:
 def _scenarios(args: argparse.Namespace) -> int:
     from cosim import scenario as sc
 
+    width = max(map(len, sc.builtin_names()))
     for name in sc.builtin_names():
         s = sc.load(name)
-        print(f"{name:<12} {len(s.vehicles):>4} vehicles, {s.run.duration_s:g} s, road {s.road.kind} "
+        print(f"{name:<{width}} {len(s.vehicles):>4} vehicles, {s.run.duration_s:g} s, road {s.road.kind} "
               f"{s.road.length_m:g} m, transport {s.transport.kind}")
     return 0
 
