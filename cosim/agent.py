@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import queue
 import sys
+import traceback
 from pathlib import Path
 
 import zenoh
@@ -24,7 +25,7 @@ from cosim.messages import DecodeError, Tick, decode_ticks, encode
 START_TIMEOUT_S = 5.0
 """How long the agent looks for the orchestrator's liveliness token at start (s)."""
 
-_STOP, _GONE = "stop", "gone"
+_STOP, _GONE, _CRASH = "stop", "gone", "crash"
 
 
 class Agent:
@@ -79,8 +80,12 @@ def run(run_id: str, agent_id: str, connect: list[str], hosts: list[VehicleHost]
                                           congestion_control=zenoh.CongestionControl.BLOCK)
 
         def on_tick(sample: zenoh.Sample) -> None:  # answered on zenoh's thread: no hand-over
-            if (out := agent.answer(sample.payload.to_bytes())) is not None:
-                reply.put(out)
+            try:
+                if (out := agent.answer(sample.payload.to_bytes())) is not None:
+                    reply.put(out)
+            except Exception:  # noqa: BLE001 - a controller error ends the agent, which the run reports
+                traceback.print_exc()
+                events.put((_CRASH, b""))
 
         session.declare_subscriber(bus.tick_key(run_id, agent_id), on_tick)
         token = session.liveliness().declare_token(bus.alive_key(run_id, agent_id))  # ready
@@ -88,6 +93,8 @@ def run(run_id: str, agent_id: str, connect: list[str], hosts: list[VehicleHost]
         token.undeclare()
     if agent.dropped:
         print(f"agent {agent_id}: dropped {agent.dropped} malformed tick message(s)", file=sys.stderr)
+    if event[0] == _CRASH:
+        return 1
     if event[0] == _GONE:
         print(f"agent {agent_id}: orchestrator of run {run_id} is gone", file=sys.stderr)
         return 1

@@ -103,7 +103,7 @@ def build_parser() -> argparse.ArgumentParser:
     for plugin in entry_points(group=COMMAND_PLUGINS):  # e.g. experiments' sweep and study
         try:
             plugin.load()(sub)
-        except (ImportError, AttributeError) as err:  # a broken plugin must not take `cosim run` down
+        except Exception as err:  # noqa: BLE001 - a broken plugin must not take `cosim run` down
             print(f"cosim: warning: commands of {plugin.value} not loaded: {err}", file=sys.stderr)
     return parser
 

@@ -6,10 +6,11 @@ import time
 
 
 class Progress:
-    """``update(done, note)`` redraws at most every 0.2 s; ``note`` is shown after the ETA."""
+    """``update(done, note)`` redraws at most every 0.2 s; ``note`` is shown after the ETA, which
+    extrapolates from the items done since ``start`` (those done before, e.g. resumed, took no time)."""
 
-    def __init__(self, total: int, enabled: bool) -> None:
-        self.total, self.enabled = total, enabled and sys.stderr.isatty()
+    def __init__(self, total: int, enabled: bool, start: int = 0) -> None:
+        self.total, self.enabled, self.start = total, enabled and sys.stderr.isatty(), start
         self.t0, self._last = time.perf_counter(), 0.0
 
     def update(self, done: int, note: str = "") -> None:
@@ -18,7 +19,8 @@ class Progress:
             return
         self._last = now
         frac = done / self.total if self.total else 1.0
-        eta = (now - self.t0) * (1 - frac) / frac if frac > 0 else float("nan")
+        rate = (done - self.start) / (now - self.t0)
+        eta = (self.total - done) / rate if rate > 0 else float("nan")
         bar = "#" * int(30 * frac)
         sys.stderr.write(f"\r[{bar:<30}] {100 * frac:5.1f} %  ETA {eta:6.1f} s {note}")
         if done >= self.total:

@@ -315,7 +315,9 @@ def read_toml(path: Path, what: str, error: type[ValueError] = ValueError) -> di
         raise error(f"{what} {str(path)!r}: file not found") from None
     except IsADirectoryError:
         raise error(f"{what} {str(path)!r}: is a folder, expected a TOML file") from None
-    except tomllib.TOMLDecodeError as err:
+    except OSError as err:
+        raise error(f"{what} {str(path)!r}: cannot be read: {err.strerror}") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
         raise error(f"{what} {str(path)!r}: not valid TOML: {err}") from None
 
 

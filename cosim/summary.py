@@ -120,6 +120,11 @@ def summarize(out: Path, scenario, collisions: list, wall_s: float, busy_ratio=N
         "real_time_factor": simulated / wall_s if wall_s > 0 else None,
         "vehicles": per_vehicle, "network": {
             **_network(out / "messages.parquet", len(scenario.vehicles)),
-            "busy_ratio_mean": float(np.mean(busy_ratio)) if busy_ratio is not None and len(busy_ratio) else None,
-            "busy_ratio_max": float(np.max(busy_ratio)) if busy_ratio is not None and len(busy_ratio) else None},
+            **_busy(busy_ratio)},
     }
+
+
+def _busy(busy_ratio) -> dict:
+    has = busy_ratio is not None and len(busy_ratio) > 0
+    return {"busy_ratio_mean": float(np.mean(busy_ratio)) if has else None,
+            "busy_ratio_max": float(np.max(busy_ratio)) if has else None}

@@ -22,6 +22,8 @@ from cosim.messages import DecodeError, Reply, Tick, decode_replies, encode
 
 POLL_S = 0.1
 """How often a waiting barrier checks that the agent processes still run (s)."""
+GONE_EXIT_WAIT_S = 0.5
+"""When an agent's token goes, how long to wait for its process to exit and say why, s."""
 STOP_WAIT_S = 2.0
 """How long ``close`` waits for the agents to exit before killing them (s)."""
 
@@ -215,8 +217,9 @@ class ZenohTransport:
     def _on_reply(self, sample: zenoh.Sample) -> None:
         """Keep a valid reply to the awaited step; wake the waiting thread once all are in."""
         agent = bus.key_leaf(sample.key_expr)
-        replies = self._valid_replies(agent, sample.payload.to_bytes()) if agent in self.agents else None
-        with self._replies_lock:
+        payload = sample.payload.to_bytes()
+        with self._replies_lock:  # the step cannot move on while this reply is checked
+            replies = self._valid_replies(agent, payload) if agent in self.agents else None
             if replies is None:
                 self.dropped_replies += 1
             elif agent not in self._replies:
@@ -244,6 +247,7 @@ class ZenohTransport:
             if kind == "alive" and agent in self.agents:
                 self._alive.add(agent)
             elif kind == "gone" and agent in self.agents:
+                self._check_exit(agent, GONE_EXIT_WAIT_S)  # an exited process says why
                 raise AgentLost(self.agents[agent], f"liveliness token of agent {agent} is gone")
 
     def _valid_replies(self, agent: str, payload: bytes) -> list[Reply] | None:
@@ -257,10 +261,22 @@ class ZenohTransport:
         return replies if ok else None
 
     def _check_processes(self) -> None:
-        for agent, proc in self.processes.items():
-            if (status := proc.poll()) is not None:
-                raise AgentLost(self.agents[agent], f"agent process {agent} (pid {proc.pid}) exited"
-                                f" with status {status}{_last_line(self._work_dir / f'{agent}.log')}")
+        for agent in self.processes:
+            self._check_exit(agent)
+
+    def _check_exit(self, agent: str, wait_s: float = 0.0) -> None:
+        """AgentLost with the exit status and last log line if ``agent``'s process has exited
+        (or exits within ``wait_s``)."""
+        proc = self.processes.get(agent)
+        if proc is None:
+            return
+        try:
+            status = proc.wait(timeout=wait_s) if wait_s > 0 else proc.poll()
+        except subprocess.TimeoutExpired:
+            return
+        if status is not None:
+            raise AgentLost(self.agents[agent], f"agent process {agent} (pid {proc.pid}) exited"
+                            f" with status {status}{_last_line(self._work_dir / f'{agent}.log')}")
 
 
 def _last_line(log: Path) -> str:

@@ -38,11 +38,13 @@ def _sweep(args: argparse.Namespace) -> int:
 
 
 def _study(args: argparse.Namespace) -> int:
+    import pyarrow.parquet as pq
+
     _interrupt_on_sigterm()
     report = study(args.name).run(args.out, quick=args.quick, workers=args.workers, scheduler=args.scheduler,
-                       quiet=args.quiet)
+                                  quiet=args.quiet)
     print(f"wrote {report}")
-    return 0
+    return _report(pq.read_table(args.out / "runs.parquet").to_pylist(), args.out)
 
 
 def _workers(text: str) -> int:
@@ -53,8 +55,9 @@ def _workers(text: str) -> int:
 
 
 def _add_execution(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--workers", type=_workers, help="parallel runs on this machine (default: all cores)")
-    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on this Dask scheduler instead")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=_workers, help="parallel runs on this machine (default: all cores)")
+    where.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="run on this Dask scheduler instead")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 

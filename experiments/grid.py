@@ -53,28 +53,37 @@ class RunTask:
     sweep: str = "sweep"
 
 
-def _values(key: str, value) -> list:
-    """A grid entry: a non-empty list, or a range table {start, stop, step|num} (stop inclusive)."""
+RANGE_KEYS = {"start", "stop", "step", "num"}
+
+
+def _number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _values(label: str, value) -> list:
+    """A grid entry ``label``: a non-empty list, or a range table {start, stop, step|num} (stop
+    inclusive; values rounded to 12 digits, integers if start, stop and step are)."""
     if isinstance(value, list):
         if not value:
-            raise SpecError(f"grid.{key} = []: needs at least one value")
+            raise SpecError(f"{label} = []: needs at least one value")
         return value
     if not isinstance(value, dict):
-        raise SpecError(f"grid.{key} = {value!r}: expected a list or a range table {{start, stop, step|num}}")
-    unknown = sorted(set(value) - {"start", "stop", "step", "num"})
-    if unknown or not {"start", "stop"} <= set(value) or ("step" in value) == ("num" in value):
-        raise SpecError(f"grid.{key} = {value!r}: a range needs start, stop and one of step or num")
+        raise SpecError(f"{label} = {value!r}: expected a list or a range table {{start, stop, step|num}}")
+    if set(value) - RANGE_KEYS or not {"start", "stop"} <= set(value) or ("step" in value) == ("num" in value):
+        raise SpecError(f"{label} = {value!r}: a range needs start, stop and one of step or num")
     start, stop = value["start"], value["stop"]
-    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (start, stop)):
-        raise SpecError(f"grid.{key}: start and stop must be numbers, got {start!r}, {stop!r}")
+    if not (_number(start) and _number(stop)):
+        raise SpecError(f"{label}: start and stop must be numbers, got {start!r}, {stop!r}")
     if "num" in value:
         num = value["num"]
         if not isinstance(num, int) or isinstance(num, bool) or num < 1:
-            raise SpecError(f"grid.{key}.num = {num!r}: must be an integer >= 1")
-        return [start + (stop - start) * i / (num - 1) for i in range(num)] if num > 1 else [start]
+            raise SpecError(f"{label}.num = {num!r}: must be an integer >= 1")
+        out = [round(start + (stop - start) * i / (num - 1), 12) for i in range(num)] if num > 1 else [start]
+        return [int(v) for v in out] if all(isinstance(v, int) for v in (start, stop)) and all(
+            float(v).is_integer() for v in out) else out
     step = value["step"]
-    if not isinstance(step, (int, float)) or isinstance(step, bool) or step <= 0 or stop < start:
-        raise SpecError(f"grid.{key}: step = {step!r} must be > 0 with stop >= start")
+    if not _number(step) or step <= 0 or stop < start:
+        raise SpecError(f"{label}: step = {step!r} must be > 0 with stop >= start")
     count = int(math.floor((stop - start) / step + 1e-9)) + 1
     ints = all(isinstance(v, int) for v in (start, stop, step))
     return [start + i * step if ints else round(start + i * step, 12) for i in range(count)]
@@ -91,15 +100,23 @@ def _seeds(value) -> tuple[int, ...]:
     return tuple(value)
 
 
-def _dotted_table(section: str, value) -> dict:
+def _dotted_table(section: str, value, ranges: bool) -> dict:
+    """``[set]`` or ``[grid]`` as {dotted key: value}: quoted keys (``"run.duration_s" = 60``) and
+    bare dotted keys or sub-tables (``run.duration_s = 60``, TOML's nested tables) alike; in the
+    grid (``ranges``) a table of range keys only is a range, not a sub-table."""
     if value is None:
         return {}
     if not isinstance(value, dict):
         raise SpecError(f"{section} = {value!r}: expected a table of \"dotted.key\" = value")
-    for key in value:
+    out = {}
+    for key, v in value.items():
         if not all(key.split(".")):
             raise SpecError(f"{section}.{key!r}: expected a dotted scenario key such as \"run.duration_s\"")
-    return dict(value)
+        if isinstance(v, dict) and not (ranges and v and set(v) <= RANGE_KEYS):
+            out.update({f"{key}.{k}": x for k, x in _dotted_table(f"{section}.{key}", v, ranges).items()})
+        else:
+            out[key] = v
+    return out
 
 
 def spec_from_table(table: dict, base_dir: Path = Path(".")) -> SweepSpec:
@@ -112,8 +129,8 @@ def spec_from_table(table: dict, base_dir: Path = Path(".")) -> SweepSpec:
         raise SpecError(f"scenario = {scenario!r}: expected a built-in name or a scenario file")
     if Path(scenario).suffix and not Path(scenario).is_absolute():
         scenario = str(base_dir / scenario)
-    grid = _dotted_table("grid", table.get("grid"))
-    fixed = _dotted_table("set", table.get("set"))
+    grid = _dotted_table("grid", table.get("grid"), ranges=True)
+    fixed = _dotted_table("set", table.get("set"), ranges=False)
     both = sorted(set(grid) & set(fixed))
     if both:
         raise SpecError(f"grid.{both[0]}: also in [set]; a key is either fixed or swept")
@@ -123,7 +140,7 @@ def spec_from_table(table: dict, base_dir: Path = Path(".")) -> SweepSpec:
     if not isinstance(name, str):
         raise SpecError(f"name = {name!r}: expected a string")
     return SweepSpec(scenario, _seeds(table.get("seeds", [1])), fixed,
-                     {k: _values(k, v) for k, v in grid.items()}, name)
+                     {k: _values(f"grid.{k}", v) for k, v in grid.items()}, name)
 
 
 def load_spec(path: str | Path) -> SweepSpec:

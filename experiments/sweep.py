@@ -15,7 +15,7 @@ import os
 import signal
 import subprocess
 import sys
-from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
 import pyarrow as pa
@@ -26,6 +26,15 @@ from experiments.grid import RunTask
 
 SKIPPED_SUMMARY_KEYS = ("status", "error", "seed", "collision_events")
 INTERRUPTED_EXITS = (130, -signal.SIGINT)
+STOP_FILE = "STOP"
+POLL_S = 0.5
+"""How often a run's watcher looks for the STOP_FILE, s."""
+DASK_CONNECT_S = 10.0
+
+
+def usable_cores() -> int:
+    """The cores this process may run on."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
 def run_folder(out: Path, task: RunTask) -> Path:
@@ -44,30 +53,55 @@ def finished(out: Path, task: RunTask) -> dict | None:
     return summary if summary.get("status") == "ok" else None
 
 
-def execute(task: RunTask, out: str, started=None) -> dict:
-    """Run ``task`` with ``cosim run`` in a child process; its summary (status ``failed`` with the
-    child's last error line if it wrote none). ``started(proc)`` sees the child once launched."""
+def request_stop(out: Path) -> None:
+    """Ask every run of the sweep in ``out`` to stop after its current step (and queued ones not
+    to start), wherever they run: the STOP_FILE in the sweep folder."""
+    (Path(out) / STOP_FILE).touch()
+
+
+def execute(task: RunTask, out: str) -> dict:
+    """Run ``task`` with ``cosim run`` in a child process; its summary (``failed`` with the last
+    line of the child's ``stderr.log`` if it wrote none). A STOP_FILE in ``out`` sends the child
+    SIGINT (it stops after its step and says ``interrupted``) or keeps it from starting."""
     folder = run_folder(Path(out), task)
+    stop = Path(out) / STOP_FILE
+    if stop.exists():
+        return {"status": "interrupted", "error": "the sweep was interrupted before this run began"}
     folder.mkdir(parents=True, exist_ok=True)
     (folder / "input.toml").write_text(task.config)
     (folder / "summary.json").unlink(missing_ok=True)
     cmd = [sys.executable, "-m", "cosim.cli", "run", str(folder / "input.toml"), "--out", str(folder),
            "--quiet", "--no-plots"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)  # a sweep's Ctrl-C reaches each child once, from us
-    if started is not None:
-        started(proc)
-    _, err = proc.communicate()
+    with open(folder / "stderr.log", "wb") as err:
+        proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err,
+                                start_new_session=True)  # signals reach it from us only, once
+        asked = False
+        while proc.poll() is None:
+            try:
+                proc.wait(timeout=POLL_S)
+            except subprocess.TimeoutExpired:
+                if not asked and stop.exists():
+                    proc.send_signal(signal.SIGINT)
+                    asked = True
+    interrupted = proc.returncode in INTERRUPTED_EXITS
     try:
         summary = json.loads((folder / "summary.json").read_text())
     except (FileNotFoundError, json.JSONDecodeError):  # stopped before the run began
-        summary = {"status": "interrupted" if proc.returncode in INTERRUPTED_EXITS else "failed"}
-    if summary.get("status") == "running":  # killed before it could finish its summary
-        summary["status"] = "failed"
+        summary = {"status": "interrupted" if interrupted else "failed"}
+    if summary.get("status") == "running":  # ended before it could finish its summary
+        summary["status"] = "interrupted" if interrupted else "failed"
     if summary["status"] != "ok" and not summary.get("error"):
-        lines = [s for s in err.strip().splitlines() if s.strip()]
+        lines = (folder / "stderr.log").read_text(errors="replace").strip().splitlines()
         summary["error"] = f"exit status {proc.returncode}" + (f": {lines[-1]}" if lines else "")
     return summary
+
+
+def _result(future) -> dict:
+    """A finished future's summary; an exception in the runner itself is a failed run."""
+    try:
+        return future.result()
+    except Exception as err:  # noqa: BLE001 - recorded as the run's error, the sweep goes on
+        return {"status": "failed", "error": f"{type(err).__name__}: {err}"}
 
 
 def _flatten(prefix: str, value, out: dict) -> None:
@@ -105,57 +139,40 @@ def write_table(rows: list[dict], path: Path) -> None:
     os.replace(tmp, path)
 
 
-class LocalPool:
-    """``workers`` child processes at a time; on Ctrl-C or SIGTERM every running child is asked to
-    stop (it writes its summary as interrupted) before the interrupt propagates."""
+def _collect(futures: dict, on_done, out: Path, wait_all) -> None:
+    """Hand each finished future to ``on_done``; on an interrupt (or any error) request the stop,
+    let every run end (queued ones do not start, running ones stop after their step), record
+    them, then re-raise."""
+    todo = dict(futures)
+    try:
+        for f in wait_all(list(todo)):
+            on_done(todo.pop(f), _result(f))
+    except BaseException:
+        request_stop(out)
+        for f in wait_all(list(todo)):
+            on_done(todo.pop(f), _result(f))
+        raise
 
-    def __init__(self, workers: int) -> None:
-        self.workers = workers
-        self._live: set[subprocess.Popen] = set()
-        self._stopping = False
 
-    def _started(self, proc: subprocess.Popen) -> None:
-        self._live.add(proc)
-        if self._stopping:  # launched just as the sweep was interrupted
-            proc.send_signal(signal.SIGINT)
-
-    def run(self, pending: list[RunTask], out: Path, on_done) -> None:
-        with ThreadPoolExecutor(self.workers) as pool:
-            futures = {pool.submit(execute, t, str(out), self._started): t for t in pending}
-            todo = set(futures)
-            try:
-                while todo:
-                    done, todo = wait(todo, timeout=0.5, return_when=FIRST_COMPLETED)
-                    for f in done:
-                        on_done(futures[f], f.result())
-            except KeyboardInterrupt:
-                self._stopping = True
-                for f in todo:
-                    f.cancel()
-                for proc in list(self._live):
-                    if proc.poll() is None:
-                        proc.send_signal(signal.SIGINT)
-                for f in todo:  # the runs that were going: their summaries say interrupted
-                    if not f.cancelled():
-                        on_done(futures[f], f.result())
-                raise
+def _local_run(workers: int, pending: list[RunTask], out: Path, on_done) -> None:
+    with ThreadPoolExecutor(workers) as pool:
+        _collect({pool.submit(execute, t, str(out)): t for t in pending}, on_done, out, as_completed)
 
 
 def _dask_run(scheduler: str, pending: list[RunTask], out: Path, on_done) -> None:
     try:
-        from distributed import Client, as_completed
+        from distributed import Client
+        from distributed import as_completed as dask_completed
     except ImportError:
         raise ValueError(f"--scheduler {scheduler}: needs dask.distributed "
                          "(pip install 'v2x-cosim[dask]')") from None
-    with Client(scheduler) as client:
-        futures = {client.submit(execute, t, str(out), key=f"cosim-run-{t.run_id}", pure=False): t
-                   for t in pending}
-        try:
-            for f in as_completed(futures):
-                on_done(futures[f], f.result())
-        except KeyboardInterrupt:
-            client.cancel(list(futures))
-            raise
+    try:
+        client = Client(scheduler, timeout=DASK_CONNECT_S)
+    except (OSError, TimeoutError) as err:
+        raise ValueError(f"--scheduler {scheduler}: cannot connect: {err}") from None
+    with client:
+        futures = {client.submit(execute, t, str(out), pure=False): t for t in pending}
+        _collect(futures, on_done, out, dask_completed)
 
 
 def run_sweep(all_tasks: list[RunTask], out: Path, workers: int | None = None,
@@ -166,13 +183,14 @@ def run_sweep(all_tasks: list[RunTask], out: Path, workers: int | None = None,
     """
     out = Path(out)
     (out / "runs").mkdir(parents=True, exist_ok=True)
+    (out / STOP_FILE).unlink(missing_ok=True)
     summaries: dict[str, dict] = {}
     for t in all_tasks:
         if t.run_id not in summaries and (s := finished(out, t)) is not None:
             summaries[t.run_id] = s
     pending = list({t.run_id: t for t in all_tasks if t.run_id not in summaries}.values())
     total = len({t.run_id for t in all_tasks})
-    progress = Progress(total, not quiet)
+    progress = Progress(total, not quiet, start=len(summaries))
     failed = 0
 
     def rows() -> list[dict]:
@@ -192,5 +210,5 @@ def run_sweep(all_tasks: list[RunTask], out: Path, workers: int | None = None,
         if scheduler:
             _dask_run(scheduler, pending, out, on_done)
         else:
-            LocalPool(workers or len(os.sched_getaffinity(0))).run(pending, out, on_done)
+            _local_run(workers or usable_cores(), pending, out, on_done)
     return rows()

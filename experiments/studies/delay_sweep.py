@@ -71,7 +71,7 @@ def _derive(rows: list[dict]) -> None:
     """Add the across-vehicle figures: least TTC, peak deceleration and jerk over the followers,
     vehicle 5's time in q4 and q5."""
     for r in rows:
-        followers = sorted({k.split(".")[1] for k in r if k.startswith("vehicles.")} - {"v1"})
+        followers = list(dict.fromkeys(k.split(".")[1] for k in r if k.startswith("vehicles.")))[1:]
         pick = lambda name: [r.get(f"vehicles.{v}.{name}") for v in followers]  # noqa: E731
         finite = lambda xs: [x for x in xs if x is not None]  # noqa: E731
         r["min_ttc_s"] = min(finite(pick("min_ttc_s")), default=None)

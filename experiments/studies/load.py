@@ -37,8 +37,8 @@ def specs(quick: bool) -> list[SweepSpec]:
 
 def _derive(rows: list[dict]) -> None:
     for r in rows:
-        rmse = [v for k, v in r.items() if k.endswith(".alpha_t_rmse_vs_oracle") and not k.startswith("vehicles.v1.")
-                and v is not None]
+        per_vehicle = [v for k, v in r.items() if k.startswith("vehicles.") and k.endswith(".alpha_t_rmse_vs_oracle")]
+        rmse = [v for v in per_vehicle[1:] if v is not None]  # front to back: the leader first
         r["alpha_rmse_mean"] = float(np.mean(rmse)) if rmse else None
         r["alpha_rmse_max"] = float(np.max(rmse)) if rmse else None
 

@@ -27,7 +27,7 @@ def specs(quick: bool) -> list[SweepSpec]:
                       {"vdt.gamma": list(QUICK_GAMMAS if quick else GAMMAS)}, name="gamma")]
 
 
-def _oscillation_figures(out: Path, rows: list[dict]) -> dict[str, tuple[int, float]]:
+def _oscillations(out: Path, rows: list[dict]) -> dict[str, tuple[int, float]]:
     """Per run: (speed reversals summed over the followers, summed swing size m/s)."""
     found = {}
     for r in rows:
@@ -87,7 +87,7 @@ def run(out: Path, quick: bool = False, workers: int | None = None, scheduler: s
     out = Path(out)
     rows = run_specs(out, specs(quick), workers, scheduler, quiet)
     vdt = [r for r in rows if r["sweep"] == "vdt"]
-    osc = _oscillation_figures(out, ok(vdt))
+    osc = _oscillations(out, ok(vdt))
     table, stats = [], {}
     for enabled in (True, False):
         sel = ok(vdt, vdt__enabled=enabled)
@@ -102,8 +102,13 @@ def run(out: Path, quick: bool = False, workers: int | None = None, scheduler: s
                       fmt(*cells["min_gap_m"])])
     on_b, off_b = stats[True]["vehicles.v5.first_brake_s"][0], stats[False]["vehicles.v5.first_brake_s"][0]
     on_r, off_r = stats[True]["vehicles.v5.reaccel_s"][0], stats[False]["vehicles.v5.reaccel_s"][0]
-    verdict = [f"- VDT makes vehicle 5 brake **{off_b - on_b:.1f} s earlier** ({on_b:.1f} s against {off_b:.1f} s)"
-               if on_b < off_b else f"- VDT does **not** make vehicle 5 brake earlier ({on_b:.1f} s against {off_b:.1f} s)",
+    if not (np.isfinite(on_b) and np.isfinite(off_b)):
+        first = "- no successful run (or no braking) on one side: no comparison of the first brake"
+    elif on_b < off_b:
+        first = f"- VDT makes vehicle 5 brake **{off_b - on_b:.1f} s earlier** ({on_b:.1f} s against {off_b:.1f} s)"
+    else:
+        first = f"- VDT does **not** make vehicle 5 brake earlier ({on_b:.1f} s against {off_b:.1f} s)"
+    verdict = [first,
                f"- re-acceleration {on_r:.1f} s with VDT, {off_r:.1f} s without (the paper: before and after 100 s)",
                f"- collisions: {stats[True]['collisions'][0]:.0f} with VDT, {stats[False]['collisions'][0]:.0f} without"]
     figures = []

@@ -99,7 +99,10 @@ def run(out: Path, quick: bool = False, workers: int | None = None, scheduler: s
     lines = []
     for r in worst:
         hops, p95, top = r[f"{TAIL}.hops_max"], r[f"{TAIL}.delay_ms.p95"], r[f"{TAIL}.delay_ms.max"]
-        holds = hops == 4 and top is not None and top < WORST_CASE_LIMIT_MS
+        if top is None:
+            lines.append(f"- {r[POLICY]} (seed {r['seed']}): no WSM of the leader reached vehicle 5: **does not hold**")
+            continue
+        holds = hops == 4 and top < WORST_CASE_LIMIT_MS
         lines.append(f"- {r[POLICY]} (seed {r['seed']}): {r[f'{TAIL}.delivered_ratio']:.3f} of the leader's WSMs reach"
                      f" vehicle 5 in {r[f'{TAIL}.hops_min']}–{hops} hops, delay p95 {p95:.1f} ms, max {top:.1f} ms: "
                      + ("**holds** (4 hops, < 80 ms)" if holds else "**does not hold**"))

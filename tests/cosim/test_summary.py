@@ -5,9 +5,9 @@ from cosim.summary import _leader_to_tail, min_ttc_s, reacceleration_s
 
 
 def test_min_ttc_counts_only_samples_that_close_in():
-    gap = np.array([100.0, 50.0, 30.0, np.nan, 10.0])
+    gap = np.array([100.0, 50.0, 3.0, np.nan, 12.0])
     rel = np.array([-10.0, -2.0, 1.0, -5.0, -1.0])  # x2 = v_ahead - v
-    assert min_ttc_s(gap, rel) == 10.0  # 100/10; 50/2 = 25, 10/1 = 10; the NaN gap and x2 > 0 are ignored
+    assert min_ttc_s(gap, rel) == 10.0  # 100/10 = 10 < 50/2 = 25, 12/1 = 12; the NaN gap and x2 > 0 are ignored
     assert min_ttc_s(gap, np.abs(rel)) is None
     assert min_ttc_s(np.array([-1.0]), np.array([-3.0])) == 0.0  # overlapping: no time left
 

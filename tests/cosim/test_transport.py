@@ -142,3 +142,16 @@ def test_agent_crashing_at_start_is_named(tmp_path):
             pass
     assert lost.value.vehicles == ["v3"]
     assert zt.processes["a0"].poll() is not None  # no agent left behind
+
+
+def test_agent_whose_controller_raises_mid_run_exits_and_is_named_with_the_error(tmp_path):
+    with ZenohTransport("raise", group_vehicles(entries(), 2), tmp_path) as zt:
+        drive(zt, 5)
+        broken = Sense(0.5, 0.0, 20.0, 10.0, None)  # a gap without its rate: the controller raises
+        ticks = [Tick(5, v, broken if v == "v3" else Sense(0.5, 0.0, 20.0, None, None), [], [])
+                 for vs in zt.agents.values() for v in vs]
+        t0 = time.monotonic()
+        with pytest.raises(AgentLost, match=r"exited with status 1: TypeError") as lost:
+            zt.step(ticks)
+        assert time.monotonic() - t0 < 2.0
+    assert lost.value.vehicles == ["v3", "v4"]

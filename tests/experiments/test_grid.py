@@ -43,3 +43,26 @@ def test_an_invalid_grid_point_is_named_before_anything_runs():
     spec = spec_from_table({"grid": {"automaton.lam": [2.0, 0.5]}})
     with pytest.raises(SpecError, match=r"grid point automaton\.lam = 0\.5: .*lam"):
         tasks(spec)
+
+
+def test_bare_dotted_keys_are_the_same_as_quoted_ones():
+    import tomllib
+
+    bare = tomllib.loads('[set]\nrun.duration_s = 60\nnetwork.propagation.model = "friis"\n'
+                         '[grid]\nvdt.gamma = {start = 1.0, stop = 2.0, num = 2}\nvdt.enabled = [true]\n')
+    quoted = tomllib.loads('[set]\n"run.duration_s" = 60\n"network.propagation.model" = "friis"\n'
+                           '[grid]\n"vdt.gamma" = {start = 1.0, stop = 2.0, num = 2}\n"vdt.enabled" = [true]\n')
+    a, b = spec_from_table(bare), spec_from_table(quoted)
+    assert a == b and a.fixed == {"run.duration_s": 60, "network.propagation.model": "friis"}
+    assert [t.run_id for t in tasks(a)] == [t.run_id for t in tasks(b)]
+    assert "policy = \"distance\"" in tasks(a)[0].config  # the rest of [network] is kept
+
+
+def test_num_ranges_are_rounded_and_integral_ranges_stay_integers():
+    assert spec_from_table({"grid": {"x.y": {"start": 0, "stop": 0.3, "num": 4}}}).grid["x.y"] == [0.0, 0.1, 0.2, 0.3]
+    assert spec_from_table({"grid": {"platoon.n": {"start": 5, "stop": 15, "num": 3}}}).grid["platoon.n"] == [5, 10, 15]
+
+
+def test_a_bad_seed_range_is_named_seeds():
+    with pytest.raises(SpecError, match=r"^seeds"):
+        spec_from_table({"seeds": {"start": 3}})

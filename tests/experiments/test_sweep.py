@@ -43,16 +43,23 @@ def test_a_failed_run_is_a_row_with_its_error_not_the_end_of_the_sweep(tmp_path)
     assert pq.read_table(tmp_path / "runs.parquet").num_rows == 2
 
 
+def pgrep_children(out) -> list[str]:
+    found = subprocess.run(["pgrep", "-f", f"cosim.cli run {out}"], capture_output=True, text=True)
+    return found.stdout.split()
+
+
 def _write_spec(path, n_gammas):
     gammas = ", ".join(str(1.0 + i) for i in range(n_gammas))
     path.write_text(f'scenario = "paper"\nseeds = [1]\n[set]\n"run.duration_s" = 8.0\n'
                     f'[grid]\n"vdt.gamma" = [{gammas}]\n')
 
 
-def test_an_interrupted_sweep_resumes_without_redoing_finished_runs(tmp_path):
+@pytest.mark.parametrize("workers", [1, 2])
+def test_an_interrupted_sweep_resumes_without_redoing_finished_runs(tmp_path, workers):
     spec, out = tmp_path / "spec.toml", tmp_path / "sweep"
-    _write_spec(spec, 4)
-    cmd = [sys.executable, "-m", "cosim.cli", "sweep", str(spec), "--out", str(out), "--workers", "1", "--quiet"]
+    _write_spec(spec, 6)
+    cmd = [sys.executable, "-m", "cosim.cli", "sweep", str(spec), "--out", str(out), "--workers", str(workers),
+           "--quiet"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 120
     while time.time() < deadline and not (out / "runs.parquet").exists():
@@ -63,13 +70,14 @@ def test_an_interrupted_sweep_resumes_without_redoing_finished_runs(tmp_path):
     assert proc.returncode == 130
     first = pq.read_table(out / "runs.parquet").to_pylist()
     done = {r["run_id"]: r["wall_time_s"] for r in first if r["status"] == "ok"}
-    assert 1 <= len(done) < 4
-    assert any(r["status"] == "interrupted" for r in first), [r["status"] for r in first]
+    assert len(first) == 6 and 1 <= len(done) < 6  # every run has its row, finished or not
+    assert all(r["status"] == "interrupted" for r in first if r["run_id"] not in done), first
+    assert not pgrep_children(out), "runs left behind"
 
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr
     final = pq.read_table(out / "runs.parquet").to_pylist()
-    assert len(final) == 4 and all(r["status"] == "ok" for r in final)
+    assert len(final) == 6 and all(r["status"] == "ok" for r in final)
     assert all(r["wall_time_s"] == done[r["run_id"]] for r in final if r["run_id"] in done)  # not rerun
 
 
