@@ -46,6 +46,7 @@ COLUMNS = {  # column -> (label, digits)
     f"{TAIL}.delay_ms.p50": ("delay p50 [ms]", 1),
     f"{TAIL}.delay_ms.p95": ("delay p95 [ms]", 1),
     f"{TAIL}.delay_ms.max": ("delay max [ms]", 1),
+    "network.transmissions": ("transmissions", 0),
     "network.duplicates_suppressed": ("duplicates suppressed", 0),
     "network.budget_violations": ("budget violations", 0),
     "network.busy_ratio_mean": ("busy ratio", 4),
