@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from fractions import Fraction
 
 import numpy as np
+from numpy._core.multiarray import interp as _interp  # np.interp without its argument checks
 
 from .airtime import OfdmRate
 
@@ -116,8 +117,8 @@ class NistErrorModel:
         table = self._tables.get(r.mbps)
         if table is None:
             table = self._table(r)
-        per_bit = np.interp(db, TABLE_DB, table, left=_FLOOR, right=0.0)
-        return (nbits if isinstance(nbits, float) else np.asarray(nbits, dtype=float)) * per_bit
+        per_bit = _interp(db, TABLE_DB, table, _FLOOR, 0.0)
+        return (nbits if isinstance(nbits, (float, np.ndarray)) else np.asarray(nbits, dtype=float)) * per_bit
 
 
 UBLOX_THRESHOLDS_DB = {3.0: 4.1, 4.5: 5.6, 6.0: 6.5, 9.0: 9.0, 12.0: 11.7, 18.0: 15.5, 24.0: 19.9, 27.0: 22.0}

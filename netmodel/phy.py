@@ -112,8 +112,8 @@ class PhyParams:
 
 class Links:
     """The receivers of a sender's frames: indices, power (dBm, mW, and mW dense per node, 0 where
-    not received), the log success of a frame received alone per (bits, rate) and ``alone``, filled
-    on use."""
+    not received), the success probability of a frame received alone per (bits, rate) and
+    ``alone``, filled on use."""
 
     __slots__ = ("rx_idx", "rx_dbm", "rx_mw", "mw_at", "lone", "_alone")
 
@@ -128,7 +128,7 @@ class Links:
     def alone(self, p: PhyParams):
         """A frame that no other overlaps, at the end of its detection window on all receivers:
         (nodes, positions) detecting it, positions not detecting it, the nodes made CCA busy (those
-        where it alone reaches the CCA level, then those detecting it) with a mask of the latter,
+        where it alone reaches the CCA level, then those detecting it) with the number of the former,
         and its SINR at each receiver (dB)."""
         if self._alone is None:
             mw = self.rx_mw
@@ -140,8 +140,7 @@ class Links:
             pos = ok.nonzero()[0]
             loud = self.rx_idx[~ok & (mw >= p.cca_mw)]
             busy = np.concatenate([loud, self.rx_idx[pos]])
-            self._alone = ((self.rx_idx[pos], pos), (~ok).nonzero()[0], busy, np.arange(busy.size) >= loud.size,
-                           10 * np.log10(snr))
+            self._alone = ((self.rx_idx[pos], pos), (~ok).nonzero()[0], busy, loud.size, 10 * np.log10(snr))
         return self._alone
 
 
@@ -171,7 +170,7 @@ class Frame:
     x_m: float = 0.0  # sender position
     y_m: float = 0.0
     links: Links | None = None
-    lone: dict | None = None  # the Links' lone-frame log success (cached links only)
+    lone: dict | None = None  # the Links' lone-frame success probabilities (cached links only)
     on_air: bool = True
     peers: list | None = None
     win: tuple | None = _NOBODY
@@ -244,10 +243,14 @@ class PhyLayer:
             if np.count_nonzero(keep) < keep.size:
                 idx, until = idx[keep], until[keep]
         if idx.size:
-            if notify:
-                self._notify_mac(idx)
-            self.cca_end[idx] = np.maximum(self.cca_end[idx], until)
-            self._busy(idx, until)
+            self._raise_cca(idx, until, notify)
+
+    def _raise_cca(self, idx, until, notify=True):
+        """``_extend_cca`` where every ``until`` is later than now."""
+        if notify:
+            self._notify_mac(idx)
+        self.cca_end[idx] = np.maximum(self.cca_end[idx], until)
+        self._busy(idx, until)
 
     def _energy_busy_until(self, idx, fr: Frame):
         """Time (s, array, or a float for all) until which the energy of the frames on the air at
@@ -275,8 +278,8 @@ class PhyLayer:
             self._extend_cca(loud, self._energy_busy_until(loud, fr), notify=False)
 
     # -- SINR over time of a locked frame ------------------------------------------------------
-    def _log_success(self, fr: Frame, pos, nodes, t_from: float, t_to: float, rate: airtime.OfdmRate):
-        """ln P(the bits of ``fr`` sent in [t_from, t_to) at ``rate`` are correct) at ``nodes``
+    def _success(self, fr: Frame, pos, nodes, t_from: float, t_to: float, rate: airtime.OfdmRate):
+        """P(the bits of ``fr`` sent in [t_from, t_to) at ``rate`` are correct) at ``nodes``
         (at positions ``pos`` of ``fr.rx_idx``).
 
         The span is cut into chunks of constant interference at the starts and ends of the
@@ -287,10 +290,10 @@ class PhyLayer:
         if not others:
             nbits = float(math.floor((t_to - t_from) * rate.bits_per_s + 1e-6))
             if fr.lone is None:
-                return em.log_success(fr.rx_mw[pos] / noise, nbits, rate)
+                return np.exp(em.log_success(fr.rx_mw[pos] / noise, nbits, rate))
             lone = fr.lone.get((nbits, rate.mbps))
             if lone is None:
-                lone = fr.lone[nbits, rate.mbps] = em.log_success(fr.rx_mw / noise, nbits, rate)
+                lone = fr.lone[nbits, rate.mbps] = np.exp(em.log_success(fr.rx_mw / noise, nbits, rate))
             return lone[pos]
         own = fr.rx_mw[pos]
         inner = sorted({t for g in others for t in (g.start_s, g.end_s) if t_from < t < t_to})
@@ -298,8 +301,8 @@ class PhyLayer:
             interference = others[0].mw_at[nodes]
             for g in others[1:]:
                 interference = interference + g.mw_at[nodes]
-            return em.log_success(own / (noise + interference),
-                                  float(math.floor((t_to - t_from) * rate.bits_per_s + 1e-6)), rate)
+            return np.exp(em.log_success(own / (noise + interference),
+                                         float(math.floor((t_to - t_from) * rate.bits_per_s + 1e-6)), rate))
         cuts = [t_from, *inner, t_to]
         interference = np.zeros((len(cuts) - 1, own.size))
         last = len(cuts) - 1
@@ -309,7 +312,7 @@ class PhyLayer:
                 interference[lo:hi] += g.mw_at[nodes]  # (never negative outside the disk model)
         bps = rate.bits_per_s
         nbits = np.array([[math.floor((b - a) * bps + 1e-6)] for a, b in zip(cuts, cuts[1:])], dtype=float)
-        return np.add.reduce(em.log_success(own / (noise + interference), nbits, rate), axis=0)
+        return np.exp(np.add.reduce(em.log_success(own / (noise + interference), nbits, rate), axis=0))
 
     def _sinr_db(self, fr: Frame, sel, nodes):
         """SINR of ``fr`` at its receivers ``nodes`` (``sel``: mask or positions in ``fr.rx_idx``)
@@ -488,12 +491,14 @@ class PhyLayer:
         r = fr.rx_idx
         self.det_frame[r], self.det_mw[r] = -1, 0.0
         fr.win = _NOBODY
-        fr.locked, undetected, busy, locked, _ = fr.links.alone(self.p)
+        fr.locked, undetected, busy, n_loud, _ = fr.links.alone(self.p)
         if undetected.size and self._trace_failed:
             self._drop(fr, undetected, Reason.PREAMBLE_NOT_DETECTED)
         if busy.size:  # CCA busy while its energy lasts, or to the SIGNAL end where locked
             self.lock_frame[fr.locked[0]] = fr.id
-            self._extend_cca(busy, np.where(locked, fr.start_s + HEADER_S, fr.end_s))
+            until = np.empty(busy.size)
+            until[:n_loud], until[n_loud:] = fr.end_s, fr.start_s + HEADER_S
+            self._raise_cca(busy, until)
 
     def _lock(self, fr: Frame):
         k = fr.locked[0]
@@ -508,8 +513,8 @@ class PhyLayer:
         if not j.size:
             fr.locked = _NOBODY
             return
-        log_ok = self._log_success(fr, pos, j, fr.start_s + PREAMBLE_S, fr.start_s + HEADER_S, SIGNAL_RATE)
-        ok = self.rng.random(j.size) < np.exp(log_ok)
+        ok = self.rng.random(j.size) < self._success(fr, pos, j, fr.start_s + PREAMBLE_S, fr.start_s + HEADER_S,
+                                                     SIGNAL_RATE)
         if np.count_nonzero(ok) < ok.size:
             if self._trace_failed:
                 self._drop(fr, pos[~ok], Reason.HEADER_ERROR)
@@ -530,8 +535,7 @@ class PhyLayer:
         j, pos = self._still(self.lock_frame, fr, fr.locked) if fr.unlocked else fr.locked
         if j.size:
             self.lock_frame[j] = -1
-            ok = self.rng.random(j.size) < np.exp(self._log_success(fr, pos, j, fr.start_s + HEADER_S, fr.end_s,
-                                                                    fr.rate))
+            ok = self.rng.random(j.size) < self._success(fr, pos, j, fr.start_s + HEADER_S, fr.end_s, fr.rate)
             self.rx_ok[j] = ok if self.mac.eifs else True
             n_ok = np.count_nonzero(ok)
             if n_ok == ok.size:
@@ -541,20 +545,21 @@ class PhyLayer:
                     self._drop(fr, pos[~ok], Reason.PAYLOAD_ERROR)
                 if n_ok:
                     self._delivered(fr, pos[ok], j[ok])
-        self._off_air(fr)
-        if any(g.on_air for g in fr.peers):
+        if self._off_air(fr):
             self._cca_from_energy(j, fr)
         fr.peers = fr.locked = None
         self.mac.tx_ended(fr.sender)
 
-    def _off_air(self, fr: Frame):
+    def _off_air(self, fr: Frame) -> bool:
+        """Take ``fr`` (ended) out of the power sums at its receivers; whether a peer is still on the air."""
         r = fr.rx_idx
-        if len(fr.peers) == 1:  # it was alone at its receivers
+        if not any(g.on_air for g in fr.peers):  # no frame on the air reaches its receivers
             self.total_mw[r], self.n_on_air[r] = 0.0, 0
-            return
+            return False
         self.total_mw[r] -= fr.rx_mw
         self.n_on_air[r] -= 1
         self.total_mw[r[self.n_on_air[r] == 0]] = 0.0
+        return True
 
     def _end_ideal(self, fr: Frame):
         del self.active[fr.id]
