@@ -27,6 +27,7 @@ from operator import attrgetter
 from dataclasses import dataclass
 
 import numpy as np
+from numpy._core._multiarray_umath import count_nonzero as _count  # np.count_nonzero without its wrapper
 
 from . import airtime
 from .airtime import HEADER_S, PREAMBLE_S, SIGNAL_RATE
@@ -240,7 +241,7 @@ class PhyLayer:
                 return
         else:
             keep = until > self.env.now
-            if np.count_nonzero(keep) < keep.size:
+            if _count(keep) < keep.size:
                 idx, until = idx[keep], until[keep]
         if idx.size:
             self._raise_cca(idx, until, notify)
@@ -259,8 +260,11 @@ class PhyLayer:
         if len(frames) == 1:  # the energy that reaches the level is that of one frame
             return frames[0].end_s
         if len(frames) == 2 and not self.ideal:  # the general case below, written out for two frames
-            first, second = frames[0].mw_at[idx], frames[1].mw_at[idx]
-            return np.where((first + second) - first < self.p.cca_mw, frames[0].end_s, frames[1].end_s)
+            first = frames[0].mw_at[idx]
+            until = np.empty(idx.size)
+            until.fill(frames[1].end_s)
+            until[(first + frames[1].mw_at[idx]) - first < self.p.cca_mw] = frames[0].end_s
+            return until
         ends = np.array([fr.end_s for fr in frames])
         mw = np.stack([fr.mw_at[idx] for fr in frames])  # frames x receivers
         if self.ideal:  # (negative powers mark receivers that cannot hear a frame)
@@ -311,7 +315,7 @@ class PhyLayer:
             if lo < hi:
                 interference[lo:hi] += g.mw_at[nodes]  # (never negative outside the disk model)
         bps = rate.bits_per_s
-        nbits = np.array([[math.floor((b - a) * bps + 1e-6)] for a, b in zip(cuts, cuts[1:])], dtype=float)
+        nbits = np.array([math.floor((b - a) * bps + 1e-6) for a, b in zip(cuts, cuts[1:])], dtype=float)[:, None]
         return np.exp(np.add.reduce(em.log_success(own / (noise + interference), nbits, rate), axis=0))
 
     def _sinr_db(self, fr: Frame, sel, nodes):
@@ -395,7 +399,10 @@ class PhyLayer:
 
     def _stage_window(self, fr: Frame):
         self._end_window(fr)
-        self.env.schedule(Call(lambda _ev: self._stage_signal(fr)), NORMAL, fr.start_s + HEADER_S - self.env.now)
+        if fr.locked[0].size:
+            self.env.schedule(Call(lambda _ev: self._stage_signal(fr)), NORMAL, fr.start_s + HEADER_S - self.env.now)
+        else:  # nothing to judge at the SIGNAL end
+            self.env.schedule(Call(lambda _ev: self._end(fr)), NORMAL, fr.end_s - self.env.now)
 
     def _stage_signal(self, fr: Frame):
         self._end_signal(fr)
@@ -432,7 +439,7 @@ class PhyLayer:
             stronger = take & (det >= 0)
             for sel, reason in ((tx, Reason.TRANSMITTING), (blocked & ~tx, Reason.BUSY_RECEIVING),
                                 (~(blocked | take), Reason.BUSY_RECEIVING)):
-                if np.count_nonzero(sel):
+                if _count(sel):
                     self._drop(fr, sel, reason)
             for fid in np.unique(det[stronger]).tolist():
                 ofr = active[fid]
@@ -443,7 +450,7 @@ class PhyLayer:
         fr.win = j, pos
         # energy of a frame not locked onto may keep CCA busy after the current TX / SIGNAL field
         not_rx = blocked & (self.rx_end[r] <= now)
-        if np.count_nonzero(not_rx):
+        if _count(not_rx):
             self._cca_from_energy(r[not_rx], fr)
 
     @staticmethod
@@ -451,7 +458,7 @@ class PhyLayer:
         """The receivers ``who`` (nodes, positions) whose ``state`` is still ``fr``."""
         j, pos = who
         mine = state[j] == fr.id
-        if np.count_nonzero(mine) < mine.size:
+        if _count(mine) < mine.size:
             return j[mine], pos[mine]
         return who
 
@@ -470,7 +477,7 @@ class PhyLayer:
             mw = fr.rx_mw[pos]
             ok = ((mw / (p.noise_mw + np.maximum(total - mw, 0.0))) >= p.preamble_snr) & (
                 fr.rx_dbm[pos] >= p.preamble_rssi_dbm)
-            n_ok = np.count_nonzero(ok)
+            n_ok = _count(ok)
         else:
             n_ok = j.size
         if n_ok == j.size:
@@ -483,7 +490,7 @@ class PhyLayer:
         self.lock_frame[fr.locked[0]] = fr.id
         # locked: CCA busy to the SIGNAL end; not detected: while the energy lasts where it reaches the level
         loud = total >= p.cca_mw
-        until = fr.start_s + HEADER_S if not np.count_nonzero(loud) else self._energy_busy_until(j, fr)
+        until = fr.start_s + HEADER_S if not _count(loud) else self._energy_busy_until(j, fr)
         self._extend_cca(j, np.where(ok, fr.start_s + HEADER_S, np.where(loud, until, self.env.now)))
 
     def _end_window_alone(self, fr: Frame):
@@ -515,7 +522,7 @@ class PhyLayer:
             return
         ok = self.rng.random(j.size) < self._success(fr, pos, j, fr.start_s + PREAMBLE_S, fr.start_s + HEADER_S,
                                                      SIGNAL_RATE)
-        if np.count_nonzero(ok) < ok.size:
+        if _count(ok) < ok.size:
             if self._trace_failed:
                 self._drop(fr, pos[~ok], Reason.HEADER_ERROR)
             self.lock_frame[j[~ok]] = -1
@@ -537,7 +544,7 @@ class PhyLayer:
             self.lock_frame[j] = -1
             ok = self.rng.random(j.size) < self._success(fr, pos, j, fr.start_s + HEADER_S, fr.end_s, fr.rate)
             self.rx_ok[j] = ok if self.mac.eifs else True
-            n_ok = np.count_nonzero(ok)
+            n_ok = _count(ok)
             if n_ok == ok.size:
                 self._delivered(fr, pos, j)
             else:
@@ -567,7 +574,7 @@ class PhyLayer:
         self.trace.event(Kind.TX_END, self.env.now, fr.sender, fr.wsm.source, fr.wsm.serial)
         self._off_air(fr)
         heard = fr.mw_at[fr.rx_idx] > 0
-        if np.count_nonzero(heard) < heard.size:
+        if _count(heard) < heard.size:
             self._drop(fr, ~heard, Reason.TRANSMITTING)
         pos = heard.nonzero()[0]
         self._delivered(fr, pos, fr.rx_idx[pos])
