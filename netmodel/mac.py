@@ -44,7 +44,7 @@ QoS ad hoc set ns-3 3.44 uses for ``WIFI_STANDARD_80211p`` (its ``OcbWifiMac`` w
 _EPS = 1e-12
 
 
-@dataclass
+@dataclass(slots=True)
 class Pending:
     """A WSM waiting in an AC queue."""
 

@@ -57,25 +57,26 @@ class Trace:
 
     def __init__(self, kinds=None):
         self.kinds = None if kinds is None else frozenset(Kind(k) for k in kinds)
+        self._wanted = [self.kinds is None or k in self.kinds for k in Kind]  # by kind value (no Enum hash)
         # scalar rows (with the number of batches recorded before them, for the recording order)
         # and batches of rows (dicts of columns) are kept apart and merged by ``columns``
         self._batches: list[dict] = []
         self._rows: list[tuple] = []
 
     def wants(self, kind: Kind) -> bool:
-        return self.kinds is None or kind in self.kinds
+        return self._wanted[kind]
 
     def event(self, kind, time_s, node, source=-1, serial=-1, rx_power_dbm=np.nan, sinr_db=np.nan,
               delay_s=np.nan, reason=Reason.NONE, sender=-1, hops=-1):
         """Record one event (scalars)."""
-        if self.kinds is None or kind in self.kinds:
+        if self._wanted[kind]:
             self._rows.append((kind, time_s, node, source, serial, rx_power_dbm, sinr_db, delay_s, reason,
                                sender, hops, len(self._batches)))
 
     def events(self, kind, time_s, node, source, serial, rx_power_dbm=np.nan, sinr_db=np.nan,
                delay_s=np.nan, reason=Reason.NONE, sender=-1, hops=-1):
         """Record one event per element of ``node`` (arrays; scalars are broadcast)."""
-        if not (self.kinds is None or kind in self.kinds):
+        if not self._wanted[kind]:
             return
         node = np.asarray(node)
         if node.size == 0:
