@@ -131,7 +131,7 @@ class Station:
             self.mac.pending[self.node] = pending
 
     def _draw_backoff(self, ac):
-        ac.slots = int(self.mac.rng.integers(0, ac.cw + 1))
+        ac.slots = self.mac.uniform.integer(ac.cw + 1)
         ac.backoff_start = self.env.now
         self._refresh_pending()
 
@@ -256,8 +256,8 @@ class Station:
 class Mac:
     """The stations of all nodes, with the interface the PhyLayer calls back."""
 
-    def __init__(self, env, n, mac_config, profile, phy, trace, rng, transmit, deliver):
-        self.env, self.phy, self.trace, self.rng = env, phy, trace, rng
+    def __init__(self, env, n, mac_config, profile, phy, trace, uniform, transmit, deliver):
+        self.env, self.phy, self.trace, self.uniform = env, phy, trace, uniform
         self.edca = EDCA[profile]
         self.capacity = mac_config.queue_capacity
         self.max_delay_s = mac_config.queue_max_delay_s

@@ -23,6 +23,7 @@ from .messaging import Messaging
 from .phy import PhyLayer, PhyParams
 from .propagation import Disk, fading_from_config, path_loss_from_config
 from .trace import Kind, Reason, Trace
+from .uniform import UniformStream
 from .wsmp import PSID_BSM, SerialCounter, Wsm
 
 
@@ -40,9 +41,10 @@ class Network:
         self.channel = Channel(positions_m, path_loss, fading_from_config(config.propagation),
                                radio.rx_sensitivity_dbm, radio.tx_power_dbm)
         n = self.channel.n
-        self.phy = PhyLayer(env, n, PhyParams.from_config(radio), self.trace, self.rng,
+        uniform = UniformStream(self.rng)  # the PHY's and MAC's draws
+        self.phy = PhyLayer(env, n, PhyParams.from_config(radio), self.trace, uniform,
                             busy_window_s, ideal=isinstance(path_loss, Disk), reach_m=self.channel.reach_m)
-        self.mac = Mac(env, n, config.mac, config.profile, self.phy, self.trace, self.rng,
+        self.mac = Mac(env, n, config.mac, config.profile, self.phy, self.trace, uniform,
                        self._transmit, None)  # (delivers to the messaging layer, set below)
         self.phy.mac = self.mac
         self.phy.links_cached = self.channel.fading is None

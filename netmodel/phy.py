@@ -34,6 +34,7 @@ from .airtime import HEADER_S, PREAMBLE_S, SIGNAL_RATE
 from .error_models import error_model_from_config
 from .noise import dbm_to_mw, thermal_noise_dbm
 from .trace import Kind, Reason, Trace
+from .uniform import UniformStream
 
 try:  # SimPy's event priorities (an initialised process runs before timeouts at the same time)
     from simpy.events import NORMAL, URGENT
@@ -188,9 +189,9 @@ class PhyLayer:
     ``busy_window_s`` is the (start, end) over which busy time is accumulated.
     """
 
-    def __init__(self, env, n: int, params: PhyParams, trace: Trace, rng: np.random.Generator,
+    def __init__(self, env, n: int, params: PhyParams, trace: Trace, uniform: UniformStream,
                  busy_window_s=(0.0, np.inf), ideal: bool = False, reach_m: float = np.inf):
-        self.env, self.n, self.p, self.trace, self.rng = env, n, params, trace, rng
+        self.env, self.n, self.p, self.trace, self.uniform = env, n, params, trace, uniform
         self._trace_failed = trace.wants(Kind.RX_FAILED)
         self._trace_ok = trace.wants(Kind.RX_OK)
         self._trace_end = trace.wants(Kind.TX_END)
@@ -520,7 +521,7 @@ class PhyLayer:
         if not j.size:
             fr.locked = _NOBODY
             return
-        ok = self.rng.random(j.size) < self._success(fr, pos, j, fr.start_s + PREAMBLE_S, fr.start_s + HEADER_S,
+        ok = self.uniform.take(j.size) < self._success(fr, pos, j, fr.start_s + PREAMBLE_S, fr.start_s + HEADER_S,
                                                      SIGNAL_RATE)
         if _count(ok) < ok.size:
             if self._trace_failed:
@@ -542,7 +543,7 @@ class PhyLayer:
         j, pos = self._still(self.lock_frame, fr, fr.locked) if fr.unlocked else fr.locked
         if j.size:
             self.lock_frame[j] = -1
-            ok = self.rng.random(j.size) < self._success(fr, pos, j, fr.start_s + HEADER_S, fr.end_s, fr.rate)
+            ok = self.uniform.take(j.size) < self._success(fr, pos, j, fr.start_s + HEADER_S, fr.end_s, fr.rate)
             self.rx_ok[j] = ok if self.mac.eifs else True
             n_ok = _count(ok)
             if n_ok == ok.size:

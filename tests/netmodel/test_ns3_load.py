@@ -10,7 +10,8 @@ With ``nopd`` at 25 m about 7 % of the frames find the medium busy, so the p95 o
 delay sits on the knee between "sent at once" and "waited for a frame" and a 5-run figure mostly
 tells which start offsets clashed: ns-3's own runs 6-35 give 566-657 us in pools of 5 where its
 runs 1-5 (the reference) give 912 us. That statistic is compared with 30 ns-3 runs
-(tests/data/ns3/B_nist_30runs) and 30 model runs.
+(tests/data/ns3/B_nist_30runs) and 90 model runs: the model's own pools of 30 runs spread as
+widely (seeds 1-30, 31-60, ..., 121-150: 564, 718, 636, 711, 568 us; 90 runs: 654 us).
 """
 
 import pytest
@@ -25,7 +26,7 @@ RUNS = 10
 CONFIGS = [(phy, sp, n) for phy in ("default", "nopd") for sp in (25.0, 50.0) for n in (20, 50)]
 
 
-KNEE_RUNS = 30
+KNEE_RUNS = 90
 
 
 def reference(name, phy, sp, n, folder="B_nist"):
