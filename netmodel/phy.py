@@ -43,9 +43,9 @@ except ImportError:  # pragma: no cover
 
 
 class Call:
-    """A bare SimPy event that calls ``fn(event)`` when processed: a frame stage or a MAC timer
-    without the cost of a process and its generator (same place in the event queue as the
-    ``Timeout`` / process ``Initialize`` it stands for)."""
+    """A bare SimPy event that calls ``fn(event)`` when processed: a MAC timer or a beacon without
+    the cost of a process and its generator (same place in the event queue as the ``Timeout`` /
+    process ``Initialize`` it stands for)."""
 
     __slots__ = ("callbacks",)
     _ok = True
@@ -153,6 +153,7 @@ _NOBODY = (np.zeros(0, np.int64), np.zeros(0, np.int64))
 class Frame:
     """One PPDU on the air: a WSM from ``sender`` and its receivers (indices, powers).
 
+    It is also the SimPy event of its next stage (``callbacks``: that stage).
     ``peers``: the frames on the air at some time during this one whose senders are close enough
     to share receivers with it, itself included, in start order (None once it has ended);
     ``win`` and ``locked``: the receivers detecting its preamble (None: all) and locked onto it,
@@ -178,6 +179,9 @@ class Frame:
     win: tuple | None = _NOBODY
     locked: tuple = _NOBODY
     unlocked: bool = False
+    callbacks: list | None = None
+    _ok = True  # (a SimPy event that succeeded, without value)
+    _value = None
 
 
 class PhyLayer:
@@ -369,13 +373,13 @@ class PhyLayer:
             self._stage_start(fr)
         else:
             self._starting += 1
-            self.env.schedule(Call(lambda _ev: self._started(fr)), URGENT, 0)
+            self._stage_at(fr, 0, self._started, URGENT)
         return fr
 
     def _abort_at_sender(self, sender: int):
         """A node that starts to transmit drops the frame it was detecting or receiving."""
         for state in (self.det_frame, self.lock_frame):
-            other = state[sender]
+            other = state.item(sender)
             if other >= 0:
                 ofr = self.active[other]
                 self._drop(ofr, ofr.rx_idx == sender, Reason.ABORTED_BY_TX)
@@ -387,6 +391,11 @@ class PhyLayer:
                 ofr.mw_at[sender] = -abs(ofr.mw_at[sender])
 
     # stages of a frame on the air, scheduled exactly as the timeouts of a SimPy process would be
+    def _stage_at(self, fr: Frame, delay: float, stage, priority=NORMAL):
+        """Run ``stage(fr)`` after ``delay`` s (the frame is the event)."""
+        fr.callbacks = [stage]
+        self.env.schedule(fr, priority, delay)
+
     def _started(self, fr: Frame):
         self._starting -= 1
         self._stage_start(fr)
@@ -394,20 +403,20 @@ class PhyLayer:
     def _stage_start(self, fr: Frame):
         self._start(fr)
         if self.ideal:
-            self.env.schedule(Call(lambda _ev: self._end_ideal(fr)), NORMAL, fr.end_s - fr.start_s)
+            self._stage_at(fr, fr.end_s - fr.start_s, self._end_ideal)
             return
-        self.env.schedule(Call(lambda _ev: self._stage_window(fr)), NORMAL, self.p.window_s)
+        self._stage_at(fr, self.p.window_s, self._stage_window)
 
     def _stage_window(self, fr: Frame):
         self._end_window(fr)
         if fr.locked[0].size:
-            self.env.schedule(Call(lambda _ev: self._stage_signal(fr)), NORMAL, fr.start_s + HEADER_S - self.env.now)
+            self._stage_at(fr, fr.start_s + HEADER_S - self.env.now, self._stage_signal)
         else:  # nothing to judge at the SIGNAL end
-            self.env.schedule(Call(lambda _ev: self._end(fr)), NORMAL, fr.end_s - self.env.now)
+            self._stage_at(fr, fr.end_s - self.env.now, self._end)
 
     def _stage_signal(self, fr: Frame):
         self._end_signal(fr)
-        self.env.schedule(Call(lambda _ev: self._end(fr)), NORMAL, fr.end_s - self.env.now)
+        self._stage_at(fr, fr.end_s - self.env.now, self._end)
 
     def _start(self, fr: Frame):
         now = self.env.now
@@ -483,16 +492,18 @@ class PhyLayer:
             n_ok = j.size
         if n_ok == j.size:
             fr.locked = j, pos
-            self._lock(fr)
-            return
-        fr.locked = j[ok], pos[ok]
-        if self._trace_failed:
-            self._drop(fr, pos[~ok], Reason.PREAMBLE_NOT_DETECTED)
-        self.lock_frame[fr.locked[0]] = fr.id
-        # locked: CCA busy to the SIGNAL end; not detected: while the energy lasts where it reaches the level
-        loud = total >= p.cca_mw
-        until = fr.start_s + HEADER_S if not _count(loud) else self._energy_busy_until(j, fr)
-        self._extend_cca(j, np.where(ok, fr.start_s + HEADER_S, np.where(loud, until, self.env.now)))
+        else:
+            fr.locked = j[ok], pos[ok]
+            if self._trace_failed:
+                self._drop(fr, pos[~ok], Reason.PREAMBLE_NOT_DETECTED)
+            lost = ~ok & (total >= p.cca_mw)  # not detected where the energy on the air reaches the CCA level
+            if _count(lost):  # CCA busy while that energy lasts
+                lost = j[lost]
+                self._extend_cca(lost, self._energy_busy_until(lost, fr))
+        k = fr.locked[0]
+        if k.size:  # locked: CCA busy to the SIGNAL end
+            self.lock_frame[k] = fr.id
+            self._raise_cca(k, fr.start_s + HEADER_S)
 
     def _end_window_alone(self, fr: Frame):
         """``_end_window`` of a frame detected by all its receivers that no other frame overlaps."""
@@ -507,12 +518,6 @@ class PhyLayer:
             until = np.empty(busy.size)
             until[:n_loud], until[n_loud:] = fr.end_s, fr.start_s + HEADER_S
             self._raise_cca(busy, until)
-
-    def _lock(self, fr: Frame):
-        k = fr.locked[0]
-        if k.size:  # locked: CCA busy to the SIGNAL end
-            self.lock_frame[k] = fr.id
-            self._extend_cca(k, fr.start_s + HEADER_S)
 
     def _end_signal(self, fr: Frame):
         if not fr.locked[0].size:
