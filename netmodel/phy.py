@@ -271,11 +271,11 @@ class PhyLayer:
             until[(first + frames[1].mw_at[idx]) - first < self.p.cca_mw] = frames[0].end_s
             return until
         ends = np.array([fr.end_s for fr in frames])
-        mw = np.stack([fr.mw_at[idx] for fr in frames])  # frames x receivers
+        mw = np.array([fr.mw_at[idx] for fr in frames])  # frames x receivers
         if self.ideal:  # (negative powers mark receivers that cannot hear a frame)
             mw = np.abs(mw)
-        after = mw.sum(axis=0) - np.cumsum(mw, axis=0)  # energy left after each end
-        return ends[np.argmax(after < self.p.cca_mw, axis=0)]
+        after = mw.sum(axis=0) - mw.cumsum(axis=0)  # energy left after each end
+        return ends[(after < self.p.cca_mw).argmax(axis=0)]
 
     def _cca_from_energy(self, idx, fr: Frame):
         """CCA busy while the energy on the air at ``idx`` (receivers of ``fr``) reaches the CCA level.
