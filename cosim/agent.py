@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import queue
 import sys
+import traceback
 from pathlib import Path
 
 import zenoh
@@ -24,7 +25,7 @@ from cosim.messages import DecodeError, Tick, decode_ticks, encode
 START_TIMEOUT_S = 5.0
 """How long the agent looks for the orchestrator's liveliness token at start (s)."""
 
-_STOP, _GONE, _TICK = "stop", "gone", "tick"
+_STOP, _GONE, _CRASH = "stop", "gone", "crash"
 
 
 class Agent:
@@ -75,17 +76,25 @@ def run(run_id: str, agent_id: str, connect: list[str], hosts: list[VehicleHost]
             print(f"agent {agent_id}: no orchestrator for run {run_id}", file=sys.stderr)
             return 1
         session.declare_subscriber(bus.stop_key(run_id), lambda _: events.put((_STOP, b"")))
-        session.declare_subscriber(bus.tick_key(run_id, agent_id),
-                                   lambda s: events.put((_TICK, s.payload.to_bytes())))
         reply = session.declare_publisher(bus.reply_key(run_id, agent_id), express=True,
                                           congestion_control=zenoh.CongestionControl.BLOCK)
+
+        def on_tick(sample: zenoh.Sample) -> None:  # answered on zenoh's thread: no hand-over
+            try:
+                if (out := agent.answer(sample.payload.to_bytes())) is not None:
+                    reply.put(out)
+            except Exception:  # noqa: BLE001 - a controller error ends the agent, which the run reports
+                traceback.print_exc()
+                events.put((_CRASH, b""))
+
+        session.declare_subscriber(bus.tick_key(run_id, agent_id), on_tick)
         token = session.liveliness().declare_token(bus.alive_key(run_id, agent_id))  # ready
-        while (event := events.get())[0] == _TICK:
-            if (out := agent.answer(event[1])) is not None:
-                reply.put(out)
+        event = events.get()
         token.undeclare()
     if agent.dropped:
         print(f"agent {agent_id}: dropped {agent.dropped} malformed tick message(s)", file=sys.stderr)
+    if event[0] == _CRASH:
+        return 1
     if event[0] == _GONE:
         print(f"agent {agent_id}: orchestrator of run {run_id} is gone", file=sys.stderr)
         return 1

@@ -9,6 +9,7 @@ from __future__ import annotations
 import queue
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Collection, Iterable
 from pathlib import Path
@@ -21,6 +22,8 @@ from cosim.messages import DecodeError, Reply, Tick, decode_replies, encode
 
 POLL_S = 0.1
 """How often a waiting barrier checks that the agent processes still run (s)."""
+GONE_EXIT_WAIT_S = 0.5
+"""When an agent's token goes, how long to wait for its process to exit and say why, s."""
 STOP_WAIT_S = 2.0
 """How long ``close`` waits for the agents to exit before killing them (s)."""
 
@@ -114,7 +117,8 @@ class ZenohTransport:
         """Wall time of each step from publishing the ticks to the last reply (s)."""
         self.dropped_replies = 0
         """Replies that were undecodable or not for the step awaited (ignored)."""
-        self._events: queue.SimpleQueue[tuple[str, str, bytes]] = queue.SimpleQueue()
+        self._events: queue.SimpleQueue[tuple[str, str]] = queue.SimpleQueue()
+        self._replies_lock = threading.Lock()
         self._session: zenoh.Session | None = None
         self._token: zenoh.LivelinessToken | None = None
         self._publishers: dict[str, zenoh.Publisher] = {}
@@ -166,7 +170,8 @@ class ZenohTransport:
         by_agent: dict[str, list[Tick]] = {a: [] for a in self.agents}
         for t in ticks:
             by_agent[self._owner[t.vehicle]].append(t)
-        self._replies = {}
+        with self._replies_lock:
+            self._replies = {}
         t0 = time.perf_counter()
         for agent, agent_ticks in by_agent.items():
             self._publishers[agent].put(encode(agent_ticks))
@@ -207,10 +212,20 @@ class ZenohTransport:
     # zenoh callbacks (zenoh's threads): hand over to the waiting thread
     def _on_alive(self, sample: zenoh.Sample) -> None:
         kind = "alive" if sample.kind == zenoh.SampleKind.PUT else "gone"
-        self._events.put((kind, bus.key_leaf(sample.key_expr), b""))
+        self._events.put((kind, bus.key_leaf(sample.key_expr)))
 
     def _on_reply(self, sample: zenoh.Sample) -> None:
-        self._events.put(("reply", bus.key_leaf(sample.key_expr), sample.payload.to_bytes()))
+        """Keep a valid reply to the awaited step; wake the waiting thread once all are in."""
+        agent = bus.key_leaf(sample.key_expr)
+        payload = sample.payload.to_bytes()
+        with self._replies_lock:  # the step cannot move on while this reply is checked
+            replies = self._valid_replies(agent, payload) if agent in self.agents else None
+            if replies is None:
+                self.dropped_replies += 1
+            elif agent not in self._replies:
+                self._replies[agent] = replies
+                if len(self._replies) == len(self.agents):
+                    self._events.put(("replies", ""))
 
     def _await(self, have: Collection[str], timeout_s: float, what: str) -> None:
         """Handle events until ``have`` holds every agent; AgentLost on a loss or at the timeout."""
@@ -226,21 +241,14 @@ class ZenohTransport:
                 raise AgentLost([v for a in missing for v in self.agents[a]],
                                 f"no {what} from agent(s) {', '.join(missing)} within {timeout_s} s")
             try:
-                kind, agent, payload = self._events.get(timeout=min(POLL_S, deadline - now))
+                kind, agent = self._events.get(timeout=min(POLL_S, deadline - now))
             except queue.Empty:
                 continue
-            if agent in self.agents:
-                self._handle(kind, agent, payload)
-
-    def _handle(self, kind: str, agent: str, payload: bytes) -> None:
-        if kind == "alive":
-            self._alive.add(agent)
-        elif kind == "gone":
-            raise AgentLost(self.agents[agent], f"liveliness token of agent {agent} is gone")
-        elif (replies := self._valid_replies(agent, payload)) is not None:
-            self._replies[agent] = replies
-        else:
-            self.dropped_replies += 1
+            if kind == "alive" and agent in self.agents:
+                self._alive.add(agent)
+            elif kind == "gone" and agent in self.agents:
+                self._check_exit(agent, GONE_EXIT_WAIT_S)  # an exited process says why
+                raise AgentLost(self.agents[agent], f"liveliness token of agent {agent} is gone")
 
     def _valid_replies(self, agent: str, payload: bytes) -> list[Reply] | None:
         try:
@@ -253,10 +261,22 @@ class ZenohTransport:
         return replies if ok else None
 
     def _check_processes(self) -> None:
-        for agent, proc in self.processes.items():
-            if (status := proc.poll()) is not None:
-                raise AgentLost(self.agents[agent], f"agent process {agent} (pid {proc.pid}) exited"
-                                f" with status {status}{_last_line(self._work_dir / f'{agent}.log')}")
+        for agent in self.processes:
+            self._check_exit(agent)
+
+    def _check_exit(self, agent: str, wait_s: float = 0.0) -> None:
+        """AgentLost with the exit status and last log line if ``agent``'s process has exited
+        (or exits within ``wait_s``)."""
+        proc = self.processes.get(agent)
+        if proc is None:
+            return
+        try:
+            status = proc.wait(timeout=wait_s) if wait_s > 0 else proc.poll()
+        except subprocess.TimeoutExpired:
+            return
+        if status is not None:
+            raise AgentLost(self.agents[agent], f"agent process {agent} (pid {proc.pid}) exited"
+                            f" with status {status}{_last_line(self._work_dir / f'{agent}.log')}")
 
 
 def _last_line(log: Path) -> str:
