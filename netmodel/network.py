@@ -8,7 +8,8 @@ Usage::
     env.run(until=1.0)
     net.trace.write_parquet("messages.parquet")
 
-Randomness comes from one ``numpy.random.Generator`` per network (``seed`` or ``rng``).
+Randomness comes from one ``numpy.random.Generator`` per network (``seed`` or ``rng``); the PHY and
+MAC take their U[0, 1) numbers from it in blocks (``netmodel.uniform``).
 """
 
 from __future__ import annotations
