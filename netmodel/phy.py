@@ -27,12 +27,14 @@ from operator import attrgetter
 from dataclasses import dataclass
 
 import numpy as np
+from numpy._core._multiarray_umath import count_nonzero as _count  # np.count_nonzero without its wrapper
 
 from . import airtime
 from .airtime import HEADER_S, PREAMBLE_S, SIGNAL_RATE
 from .error_models import error_model_from_config
 from .noise import dbm_to_mw, thermal_noise_dbm
 from .trace import Kind, Reason, Trace
+from .uniform import UniformStream
 
 try:  # SimPy's event priorities (an initialised process runs before timeouts at the same time)
     from simpy.events import NORMAL, URGENT
@@ -41,9 +43,9 @@ except ImportError:  # pragma: no cover
 
 
 class Call:
-    """A bare SimPy event that calls ``fn(event)`` when processed: a frame stage or a MAC timer
-    without the cost of a process and its generator (same place in the event queue as the
-    ``Timeout`` / process ``Initialize`` it stands for)."""
+    """A bare SimPy event that calls ``fn(event)`` when processed: a MAC timer or a beacon without
+    the cost of a process and its generator (same place in the event queue as the ``Timeout`` /
+    process ``Initialize`` it stands for)."""
 
     __slots__ = ("callbacks",)
     _ok = True
@@ -112,8 +114,8 @@ class PhyParams:
 
 class Links:
     """The receivers of a sender's frames: indices, power (dBm, mW, and mW dense per node, 0 where
-    not received), the log success of a frame received alone per (bits, rate) and ``alone``, filled
-    on use."""
+    not received), the success probability of a frame received alone per (bits, rate) and
+    ``alone``, filled on use."""
 
     __slots__ = ("rx_idx", "rx_dbm", "rx_mw", "mw_at", "lone", "_alone")
 
@@ -128,7 +130,7 @@ class Links:
     def alone(self, p: PhyParams):
         """A frame that no other overlaps, at the end of its detection window on all receivers:
         (nodes, positions) detecting it, positions not detecting it, the nodes made CCA busy (those
-        where it alone reaches the CCA level, then those detecting it) with a mask of the latter,
+        where it alone reaches the CCA level, then those detecting it) with the number of the former,
         and its SINR at each receiver (dB)."""
         if self._alone is None:
             mw = self.rx_mw
@@ -140,8 +142,7 @@ class Links:
             pos = ok.nonzero()[0]
             loud = self.rx_idx[~ok & (mw >= p.cca_mw)]
             busy = np.concatenate([loud, self.rx_idx[pos]])
-            self._alone = ((self.rx_idx[pos], pos), (~ok).nonzero()[0], busy, np.arange(busy.size) >= loud.size,
-                           10 * np.log10(snr))
+            self._alone = ((self.rx_idx[pos], pos), (~ok).nonzero()[0], busy, loud.size, 10 * np.log10(snr))
         return self._alone
 
 
@@ -152,6 +153,7 @@ _NOBODY = (np.zeros(0, np.int64), np.zeros(0, np.int64))
 class Frame:
     """One PPDU on the air: a WSM from ``sender`` and its receivers (indices, powers).
 
+    It is also the SimPy event of its next stage (``callbacks``: that stage).
     ``peers``: the frames on the air at some time during this one whose senders are close enough
     to share receivers with it, itself included, in start order (None once it has ended);
     ``win`` and ``locked``: the receivers detecting its preamble (None: all) and locked onto it,
@@ -171,12 +173,15 @@ class Frame:
     x_m: float = 0.0  # sender position
     y_m: float = 0.0
     links: Links | None = None
-    lone: dict | None = None  # the Links' lone-frame log success (cached links only)
+    lone: dict | None = None  # the Links' lone-frame success probabilities (cached links only)
     on_air: bool = True
     peers: list | None = None
     win: tuple | None = _NOBODY
     locked: tuple = _NOBODY
     unlocked: bool = False
+    callbacks: list | None = None
+    _ok = True  # (a SimPy event that succeeded, without value)
+    _value = None
 
 
 class PhyLayer:
@@ -188,9 +193,9 @@ class PhyLayer:
     ``busy_window_s`` is the (start, end) over which busy time is accumulated.
     """
 
-    def __init__(self, env, n: int, params: PhyParams, trace: Trace, rng: np.random.Generator,
+    def __init__(self, env, n: int, params: PhyParams, trace: Trace, uniform: UniformStream,
                  busy_window_s=(0.0, np.inf), ideal: bool = False, reach_m: float = np.inf):
-        self.env, self.n, self.p, self.trace, self.rng = env, n, params, trace, rng
+        self.env, self.n, self.p, self.trace, self.uniform = env, n, params, trace, uniform
         self._trace_failed = trace.wants(Kind.RX_FAILED)
         self._trace_ok = trace.wants(Kind.RX_OK)
         self._trace_end = trace.wants(Kind.TX_END)
@@ -241,13 +246,17 @@ class PhyLayer:
                 return
         else:
             keep = until > self.env.now
-            if np.count_nonzero(keep) < keep.size:
+            if _count(keep) < keep.size:
                 idx, until = idx[keep], until[keep]
         if idx.size:
-            if notify:
-                self._notify_mac(idx)
-            self.cca_end[idx] = np.maximum(self.cca_end[idx], until)
-            self._busy(idx, until)
+            self._raise_cca(idx, until, notify)
+
+    def _raise_cca(self, idx, until, notify=True):
+        """``_extend_cca`` where every ``until`` is later than now."""
+        if notify:
+            self._notify_mac(idx)
+        self.cca_end[idx] = np.maximum(self.cca_end[idx], until)
+        self._busy(idx, until)
 
     def _energy_busy_until(self, idx, fr: Frame):
         """Time (s, array, or a float for all) until which the energy of the frames on the air at
@@ -256,14 +265,17 @@ class PhyLayer:
         if len(frames) == 1:  # the energy that reaches the level is that of one frame
             return frames[0].end_s
         if len(frames) == 2 and not self.ideal:  # the general case below, written out for two frames
-            first, second = frames[0].mw_at[idx], frames[1].mw_at[idx]
-            return np.where((first + second) - first < self.p.cca_mw, frames[0].end_s, frames[1].end_s)
+            first = frames[0].mw_at[idx]
+            until = np.empty(idx.size)
+            until.fill(frames[1].end_s)
+            until[(first + frames[1].mw_at[idx]) - first < self.p.cca_mw] = frames[0].end_s
+            return until
         ends = np.array([fr.end_s for fr in frames])
-        mw = np.stack([fr.mw_at[idx] for fr in frames])  # frames x receivers
+        mw = np.array([fr.mw_at[idx] for fr in frames])  # frames x receivers
         if self.ideal:  # (negative powers mark receivers that cannot hear a frame)
             mw = np.abs(mw)
-        after = mw.sum(axis=0) - np.cumsum(mw, axis=0)  # energy left after each end
-        return ends[np.argmax(after < self.p.cca_mw, axis=0)]
+        after = mw.sum(axis=0) - mw.cumsum(axis=0)  # energy left after each end
+        return ends[(after < self.p.cca_mw).argmax(axis=0)]
 
     def _cca_from_energy(self, idx, fr: Frame):
         """CCA busy while the energy on the air at ``idx`` (receivers of ``fr``) reaches the CCA level.
@@ -275,8 +287,8 @@ class PhyLayer:
             self._extend_cca(loud, self._energy_busy_until(loud, fr), notify=False)
 
     # -- SINR over time of a locked frame ------------------------------------------------------
-    def _log_success(self, fr: Frame, pos, nodes, t_from: float, t_to: float, rate: airtime.OfdmRate):
-        """ln P(the bits of ``fr`` sent in [t_from, t_to) at ``rate`` are correct) at ``nodes``
+    def _success(self, fr: Frame, pos, nodes, t_from: float, t_to: float, rate: airtime.OfdmRate):
+        """P(the bits of ``fr`` sent in [t_from, t_to) at ``rate`` are correct) at ``nodes``
         (at positions ``pos`` of ``fr.rx_idx``).
 
         The span is cut into chunks of constant interference at the starts and ends of the
@@ -287,10 +299,10 @@ class PhyLayer:
         if not others:
             nbits = float(math.floor((t_to - t_from) * rate.bits_per_s + 1e-6))
             if fr.lone is None:
-                return em.log_success(fr.rx_mw[pos] / noise, nbits, rate)
+                return np.exp(em.log_success(fr.rx_mw[pos] / noise, nbits, rate))
             lone = fr.lone.get((nbits, rate.mbps))
             if lone is None:
-                lone = fr.lone[nbits, rate.mbps] = em.log_success(fr.rx_mw / noise, nbits, rate)
+                lone = fr.lone[nbits, rate.mbps] = np.exp(em.log_success(fr.rx_mw / noise, nbits, rate))
             return lone[pos]
         own = fr.rx_mw[pos]
         inner = sorted({t for g in others for t in (g.start_s, g.end_s) if t_from < t < t_to})
@@ -298,8 +310,8 @@ class PhyLayer:
             interference = others[0].mw_at[nodes]
             for g in others[1:]:
                 interference = interference + g.mw_at[nodes]
-            return em.log_success(own / (noise + interference),
-                                  float(math.floor((t_to - t_from) * rate.bits_per_s + 1e-6)), rate)
+            return np.exp(em.log_success(own / (noise + interference),
+                                         float(math.floor((t_to - t_from) * rate.bits_per_s + 1e-6)), rate))
         cuts = [t_from, *inner, t_to]
         interference = np.zeros((len(cuts) - 1, own.size))
         last = len(cuts) - 1
@@ -308,8 +320,8 @@ class PhyLayer:
             if lo < hi:
                 interference[lo:hi] += g.mw_at[nodes]  # (never negative outside the disk model)
         bps = rate.bits_per_s
-        nbits = np.array([[math.floor((b - a) * bps + 1e-6)] for a, b in zip(cuts, cuts[1:])], dtype=float)
-        return np.add.reduce(em.log_success(own / (noise + interference), nbits, rate), axis=0)
+        nbits = np.array([math.floor((b - a) * bps + 1e-6) for a, b in zip(cuts, cuts[1:])], dtype=float)[:, None]
+        return np.exp(np.add.reduce(em.log_success(own / (noise + interference), nbits, rate), axis=0))
 
     def _sinr_db(self, fr: Frame, sel, nodes):
         """SINR of ``fr`` at its receivers ``nodes`` (``sel``: mask or positions in ``fr.rx_idx``)
@@ -361,13 +373,13 @@ class PhyLayer:
             self._stage_start(fr)
         else:
             self._starting += 1
-            self.env.schedule(Call(lambda _ev: self._started(fr)), URGENT, 0)
+            self._stage_at(fr, 0, self._started, URGENT)
         return fr
 
     def _abort_at_sender(self, sender: int):
         """A node that starts to transmit drops the frame it was detecting or receiving."""
         for state in (self.det_frame, self.lock_frame):
-            other = state[sender]
+            other = state.item(sender)
             if other >= 0:
                 ofr = self.active[other]
                 self._drop(ofr, ofr.rx_idx == sender, Reason.ABORTED_BY_TX)
@@ -379,6 +391,11 @@ class PhyLayer:
                 ofr.mw_at[sender] = -abs(ofr.mw_at[sender])
 
     # stages of a frame on the air, scheduled exactly as the timeouts of a SimPy process would be
+    def _stage_at(self, fr: Frame, delay: float, stage, priority=NORMAL):
+        """Run ``stage(fr)`` after ``delay`` s (the frame is the event)."""
+        fr.callbacks = [stage]
+        self.env.schedule(fr, priority, delay)
+
     def _started(self, fr: Frame):
         self._starting -= 1
         self._stage_start(fr)
@@ -386,17 +403,20 @@ class PhyLayer:
     def _stage_start(self, fr: Frame):
         self._start(fr)
         if self.ideal:
-            self.env.schedule(Call(lambda _ev: self._end_ideal(fr)), NORMAL, fr.end_s - fr.start_s)
+            self._stage_at(fr, fr.end_s - fr.start_s, self._end_ideal)
             return
-        self.env.schedule(Call(lambda _ev: self._stage_window(fr)), NORMAL, self.p.window_s)
+        self._stage_at(fr, self.p.window_s, self._stage_window)
 
     def _stage_window(self, fr: Frame):
         self._end_window(fr)
-        self.env.schedule(Call(lambda _ev: self._stage_signal(fr)), NORMAL, fr.start_s + HEADER_S - self.env.now)
+        if fr.locked[0].size:
+            self._stage_at(fr, fr.start_s + HEADER_S - self.env.now, self._stage_signal)
+        else:  # nothing to judge at the SIGNAL end
+            self._stage_at(fr, fr.end_s - self.env.now, self._end)
 
     def _stage_signal(self, fr: Frame):
         self._end_signal(fr)
-        self.env.schedule(Call(lambda _ev: self._end(fr)), NORMAL, fr.end_s - self.env.now)
+        self._stage_at(fr, fr.end_s - self.env.now, self._end)
 
     def _start(self, fr: Frame):
         now = self.env.now
@@ -429,7 +449,7 @@ class PhyLayer:
             stronger = take & (det >= 0)
             for sel, reason in ((tx, Reason.TRANSMITTING), (blocked & ~tx, Reason.BUSY_RECEIVING),
                                 (~(blocked | take), Reason.BUSY_RECEIVING)):
-                if np.count_nonzero(sel):
+                if _count(sel):
                     self._drop(fr, sel, reason)
             for fid in np.unique(det[stronger]).tolist():
                 ofr = active[fid]
@@ -440,7 +460,7 @@ class PhyLayer:
         fr.win = j, pos
         # energy of a frame not locked onto may keep CCA busy after the current TX / SIGNAL field
         not_rx = blocked & (self.rx_end[r] <= now)
-        if np.count_nonzero(not_rx):
+        if _count(not_rx):
             self._cca_from_energy(r[not_rx], fr)
 
     @staticmethod
@@ -448,7 +468,7 @@ class PhyLayer:
         """The receivers ``who`` (nodes, positions) whose ``state`` is still ``fr``."""
         j, pos = who
         mine = state[j] == fr.id
-        if np.count_nonzero(mine) < mine.size:
+        if _count(mine) < mine.size:
             return j[mine], pos[mine]
         return who
 
@@ -467,39 +487,37 @@ class PhyLayer:
             mw = fr.rx_mw[pos]
             ok = ((mw / (p.noise_mw + np.maximum(total - mw, 0.0))) >= p.preamble_snr) & (
                 fr.rx_dbm[pos] >= p.preamble_rssi_dbm)
-            n_ok = np.count_nonzero(ok)
+            n_ok = _count(ok)
         else:
             n_ok = j.size
         if n_ok == j.size:
             fr.locked = j, pos
-            self._lock(fr)
-            return
-        fr.locked = j[ok], pos[ok]
-        if self._trace_failed:
-            self._drop(fr, pos[~ok], Reason.PREAMBLE_NOT_DETECTED)
-        self.lock_frame[fr.locked[0]] = fr.id
-        # locked: CCA busy to the SIGNAL end; not detected: while the energy lasts where it reaches the level
-        loud = total >= p.cca_mw
-        until = fr.start_s + HEADER_S if not np.count_nonzero(loud) else self._energy_busy_until(j, fr)
-        self._extend_cca(j, np.where(ok, fr.start_s + HEADER_S, np.where(loud, until, self.env.now)))
+        else:
+            fr.locked = j[ok], pos[ok]
+            if self._trace_failed:
+                self._drop(fr, pos[~ok], Reason.PREAMBLE_NOT_DETECTED)
+            lost = ~ok & (total >= p.cca_mw)  # not detected where the energy on the air reaches the CCA level
+            if _count(lost):  # CCA busy while that energy lasts
+                lost = j[lost]
+                self._extend_cca(lost, self._energy_busy_until(lost, fr))
+        k = fr.locked[0]
+        if k.size:  # locked: CCA busy to the SIGNAL end
+            self.lock_frame[k] = fr.id
+            self._raise_cca(k, fr.start_s + HEADER_S)
 
     def _end_window_alone(self, fr: Frame):
         """``_end_window`` of a frame detected by all its receivers that no other frame overlaps."""
         r = fr.rx_idx
         self.det_frame[r], self.det_mw[r] = -1, 0.0
         fr.win = _NOBODY
-        fr.locked, undetected, busy, locked, _ = fr.links.alone(self.p)
+        fr.locked, undetected, busy, n_loud, _ = fr.links.alone(self.p)
         if undetected.size and self._trace_failed:
             self._drop(fr, undetected, Reason.PREAMBLE_NOT_DETECTED)
         if busy.size:  # CCA busy while its energy lasts, or to the SIGNAL end where locked
             self.lock_frame[fr.locked[0]] = fr.id
-            self._extend_cca(busy, np.where(locked, fr.start_s + HEADER_S, fr.end_s))
-
-    def _lock(self, fr: Frame):
-        k = fr.locked[0]
-        if k.size:  # locked: CCA busy to the SIGNAL end
-            self.lock_frame[k] = fr.id
-            self._extend_cca(k, fr.start_s + HEADER_S)
+            until = np.empty(busy.size)
+            until[:n_loud], until[n_loud:] = fr.end_s, fr.start_s + HEADER_S
+            self._raise_cca(busy, until)
 
     def _end_signal(self, fr: Frame):
         if not fr.locked[0].size:
@@ -508,9 +526,9 @@ class PhyLayer:
         if not j.size:
             fr.locked = _NOBODY
             return
-        log_ok = self._log_success(fr, pos, j, fr.start_s + PREAMBLE_S, fr.start_s + HEADER_S, SIGNAL_RATE)
-        ok = self.rng.random(j.size) < np.exp(log_ok)
-        if np.count_nonzero(ok) < ok.size:
+        ok = self.uniform.take(j.size) < self._success(fr, pos, j, fr.start_s + PREAMBLE_S, fr.start_s + HEADER_S,
+                                                     SIGNAL_RATE)
+        if _count(ok) < ok.size:
             if self._trace_failed:
                 self._drop(fr, pos[~ok], Reason.HEADER_ERROR)
             self.lock_frame[j[~ok]] = -1
@@ -530,10 +548,9 @@ class PhyLayer:
         j, pos = self._still(self.lock_frame, fr, fr.locked) if fr.unlocked else fr.locked
         if j.size:
             self.lock_frame[j] = -1
-            ok = self.rng.random(j.size) < np.exp(self._log_success(fr, pos, j, fr.start_s + HEADER_S, fr.end_s,
-                                                                    fr.rate))
+            ok = self.uniform.take(j.size) < self._success(fr, pos, j, fr.start_s + HEADER_S, fr.end_s, fr.rate)
             self.rx_ok[j] = ok if self.mac.eifs else True
-            n_ok = np.count_nonzero(ok)
+            n_ok = _count(ok)
             if n_ok == ok.size:
                 self._delivered(fr, pos, j)
             else:
@@ -541,20 +558,21 @@ class PhyLayer:
                     self._drop(fr, pos[~ok], Reason.PAYLOAD_ERROR)
                 if n_ok:
                     self._delivered(fr, pos[ok], j[ok])
-        self._off_air(fr)
-        if any(g.on_air for g in fr.peers):
+        if self._off_air(fr):
             self._cca_from_energy(j, fr)
         fr.peers = fr.locked = None
         self.mac.tx_ended(fr.sender)
 
-    def _off_air(self, fr: Frame):
+    def _off_air(self, fr: Frame) -> bool:
+        """Take ``fr`` (ended) out of the power sums at its receivers; whether a peer is still on the air."""
         r = fr.rx_idx
-        if len(fr.peers) == 1:  # it was alone at its receivers
+        if not any(g.on_air for g in fr.peers):  # no frame on the air reaches its receivers
             self.total_mw[r], self.n_on_air[r] = 0.0, 0
-            return
+            return False
         self.total_mw[r] -= fr.rx_mw
         self.n_on_air[r] -= 1
         self.total_mw[r[self.n_on_air[r] == 0]] = 0.0
+        return True
 
     def _end_ideal(self, fr: Frame):
         del self.active[fr.id]
@@ -562,7 +580,7 @@ class PhyLayer:
         self.trace.event(Kind.TX_END, self.env.now, fr.sender, fr.wsm.source, fr.wsm.serial)
         self._off_air(fr)
         heard = fr.mw_at[fr.rx_idx] > 0
-        if np.count_nonzero(heard) < heard.size:
+        if _count(heard) < heard.size:
             self._drop(fr, ~heard, Reason.TRANSMITTING)
         pos = heard.nonzero()[0]
         self._delivered(fr, pos, fr.rx_idx[pos])
