@@ -10,7 +10,7 @@ import msgspec
 import numpy as np
 
 from cosim.messages import Beacon, Reply, Report, Tick
-from vehicles import AutomatonParams, Controller, Sensing, VdtParams
+from vehicles import AutomatonParams, Controller, Sensing, Vdt, VdtParams
 from vehicles.validation import require
 
 
@@ -55,7 +55,7 @@ class HostConfig:
 
 
 class VehicleHost:
-    """One vehicle's controller, its oracle twin (fed ground truth) and its beacon schedule.
+    """One vehicle's controller, the VDT of its oracle (fed ground truth) and its beacon schedule.
 
     ``index`` (the vehicle's place in the scenario) seeds its beacon phase and jitter, so the
     same run gives the same beacons whichever process hosts the vehicle.
@@ -64,9 +64,8 @@ class VehicleHost:
     def __init__(self, vehicle_id: str, index: int, cfg: HostConfig) -> None:
         self.vehicle_id = vehicle_id
         self.cfg = cfg
-        make = lambda: Controller(vehicle_id, cfg.params, cfg.vdt, cfg.step_s,  # noqa: E731
-                                  target_speed=cfg.schedule)
-        self.controller, self.oracle = make(), make()
+        self.controller = Controller(vehicle_id, cfg.params, cfg.vdt, cfg.step_s, target_speed=cfg.schedule)
+        self.oracle = Vdt(cfg.vdt)  # alpha_T from the true speeds of the vehicles ahead
         self._rng = np.random.default_rng([cfg.seed, index])
         rate = cfg.beacon.rate_hz
         self._period_s = 1.0 / rate if rate > 0 else math.inf
@@ -79,8 +78,8 @@ class VehicleHost:
         accepted = sum(self.controller.receive(d.report) for d in tick.deliveries)
         sensing = Sensing(s.t_s, s.x_m, s.v_mps, s.gap_m, s.rel_speed_mps)
         cmd = self.controller.step(sensing)
-        self.oracle.know_truth(tick.truth)
-        oracle = self.oracle.step(sensing)
+        oracle = self.oracle.update(s.t_s, s.v_mps, [r.v_mps for r in tick.truth
+                                                     if r.source != self.vehicle_id and r.x_m > s.x_m])
         return Reply(tick.step, self.vehicle_id, float(cmd.u_mps2), int(cmd.mode), cmd.alpha_t,
                      oracle.alpha_t, cmd.v_n, cmd.n_ahead, cmd.knowledge_age_s, bool(cmd.guarded),
                      accepted, self._beacons(s))
