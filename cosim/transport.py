@@ -125,6 +125,7 @@ class ZenohTransport:
         self._alive: set[str] = set()
         self._replies: dict[str, list[Reply]] = {}
         self._step: int | None = None
+        self._next_poll = 0.0
         self._closed = False
 
     def start(self) -> None:
@@ -230,12 +231,11 @@ class ZenohTransport:
     def _await(self, have: Collection[str], timeout_s: float, what: str) -> None:
         """Handle events until ``have`` holds every agent; AgentLost on a loss or at the timeout."""
         deadline = time.monotonic() + timeout_s
-        next_poll = 0.0
         while len(have) < len(self.agents):
             now = time.monotonic()
-            if now >= next_poll:
+            if now >= self._next_poll:  # every POLL_S across steps, not at each step's start
                 self._check_processes()
-                next_poll = now + POLL_S
+                self._next_poll = now + POLL_S
             if now >= deadline:
                 missing = [a for a in self.agents if a not in have]
                 raise AgentLost([v for a in missing for v in self.agents[a]],
