@@ -91,6 +91,7 @@ def nist_log_success_per_bit(sinr, r: OfdmRate):
 
 TABLE_DB = np.arange(-30.0, 60.0, 0.002)
 """SINR grid (dB) of the per-bit tables; below it a bit always fails, above it never."""
+_TABLE_LINEAR = 10 ** (TABLE_DB / 10)  # the same grid as linear SINR (interpolated without a log10)
 _FLOOR = -50.0  # stands for -inf in the tables: exp(-50) per bit
 
 
@@ -107,17 +108,16 @@ class NistErrorModel:
     def _table(self, r: OfdmRate):
         t = self._tables.get(r.mbps)
         if t is None:
-            t = np.maximum(nist_log_success_per_bit(10 ** (TABLE_DB / 10), r), _FLOOR)
+            t = np.maximum(nist_log_success_per_bit(_TABLE_LINEAR, r), _FLOOR)
             self._tables[r.mbps] = t
         return t
 
     def log_success(self, sinr, nbits, r: OfdmRate):
         """ln P(``nbits`` bits at rate ``r`` all correct) at linear ``sinr``; vectorised."""
-        db = 10.0 * np.log10(np.maximum(sinr, 1e-30))
         table = self._tables.get(r.mbps)
         if table is None:
             table = self._table(r)
-        per_bit = _interp(db, TABLE_DB, table, _FLOOR, 0.0)
+        per_bit = _interp(sinr, _TABLE_LINEAR, table, _FLOOR, 0.0)
         return (nbits if isinstance(nbits, (float, np.ndarray)) else np.asarray(nbits, dtype=float)) * per_bit
 
 

@@ -78,7 +78,7 @@ class Station:
         self.acs = {name: AccessCategory(name, *mac.edca[name], mac.capacity) for name in AC_ORDER}
         self._acs = list(self.acs.values())
         self._timer_at = None
-        self._timer_token = 0
+        self._timer = None  # the scheduled backoff timer (a Call); earlier ones are stale
         self.pending = False  # some AC has slots to count down or is requested (mirrored in mac.pending)
         for ac in self._acs:
             self._draw_backoff(ac)
@@ -182,8 +182,14 @@ class Station:
         starts: the PHY may start it at once instead of through an event."""
         now = self.env.now
         due = now + _EPS
-        ready = [ac for ac in self._acs if ac.requested and self._backoff_end(ac, grant) <= due]
-        if not ready:
+        ready = None
+        for ac in self._acs:
+            if ac.requested and max(ac.backoff_start, grant + ac.aifsn * SLOT_S) + ac.slots * SLOT_S <= due:
+                if ready is None:
+                    ready = [ac]
+                else:
+                    ready.append(ac)
+        if ready is None:
             return False
         while ready:
             winner = ready.pop(0)
@@ -230,14 +236,13 @@ class Station:
         if self._timer_at is not None and now < self._timer_at <= when + _EPS:
             return
         self._timer_at = when
-        self._timer_token += 1
-        token = self._timer_token
-        self.env.schedule(Call(lambda _ev: self._timeout(token)), NORMAL, when - now)
+        self._timer = Call(self._timeout)
+        self.env.schedule(self._timer, NORMAL, when - now)
 
-    def _timeout(self, token):
-        if token != self._timer_token:
+    def _timeout(self, timer):
+        if timer is not self._timer:
             return
-        self._timer_at = None
+        self._timer_at = self._timer = None
         grant = self._grant_start()
         self.update_backoff(grant)
         self._grant_and_restart(grant, timer=True)

@@ -58,6 +58,11 @@ class Call:
 _END_S = attrgetter("end_s")
 
 
+def _bits(span_s: float, bits_per_s: float) -> float:
+    """Bits sent in ``span_s`` at ``bits_per_s`` (whole bits)."""
+    return float(math.floor(span_s * bits_per_s + 1e-6))
+
+
 def call_at(env, delay: float, fn, priority=NORMAL) -> None:
     """Run ``fn(event)`` after ``delay`` s (``env.schedule`` of a :class:`Call`)."""
     if delay < 0:
@@ -114,8 +119,8 @@ class PhyParams:
 
 class Links:
     """The receivers of a sender's frames: indices, power (dBm, mW, and mW dense per node, 0 where
-    not received), the success probability of a frame received alone per (bits, rate) and
-    ``alone``, filled on use."""
+    not received); ``lone``: per (bits, Mb/s) the success probability of a frame received alone,
+    per Mb/s the log success of one bit alone; and ``alone``; filled on use."""
 
     __slots__ = ("rx_idx", "rx_dbm", "rx_mw", "mw_at", "lone", "_alone")
 
@@ -214,8 +219,8 @@ class PhyLayer:
         # MAC view of the medium (ns-3 ChannelAccessManager m_lastTxEnd, m_lastRx, m_lastBusyEnd)
         self.tx_end, self.rx_end, self.cca_end = f(0.0), f(0.0), f(0.0)
         self.rx_ok = np.ones(n, bool)
-        # received power of all frames on the air (mW) and their number
-        self.total_mw, self.n_on_air = f(0.0), i(0)
+        # received power of all frames on the air (mW)
+        self.total_mw = f(0.0)
         # preamble-detection window: frame and its power (0 mW without a window)
         self.det_frame, self.det_mw = i(-1), f(0.0)
         # frame the receiver is locked onto after preamble detection
@@ -292,36 +297,57 @@ class PhyLayer:
         (at positions ``pos`` of ``fr.rx_idx``).
 
         The span is cut into chunks of constant interference at the starts and ends of the
-        other frames on the air; each chunk's bits are judged at that chunk's SINR.
+        other frames on the air that reach some of ``nodes``; each chunk's bits are judged at
+        that chunk's SINR.
         """
-        others = [g for g in fr.peers if g.end_s > t_from and g.start_s < t_to and g is not fr]
-        em, noise = self.p.error_model, self.p.noise_mw
-        if not others:
-            nbits = float(math.floor((t_to - t_from) * rate.bits_per_s + 1e-6))
-            if fr.lone is None:
-                return np.exp(em.log_success(fr.rx_mw[pos] / noise, nbits, rate))
-            lone = fr.lone.get((nbits, rate.mbps))
-            if lone is None:
-                lone = fr.lone[nbits, rate.mbps] = np.exp(em.log_success(fr.rx_mw / noise, nbits, rate))
-            return lone[pos]
+        heard = []  # (frame, its power at nodes) of the other frames in the span that reach nodes
+        for g in fr.peers:
+            if g.end_s > t_from and g.start_s < t_to and g is not fr:
+                mw = g.mw_at[nodes]
+                if _count(mw):
+                    heard.append((g, mw))
+        em, noise, bps = self.p.error_model, self.p.noise_mw, rate.bits_per_s
+        if not heard:
+            return self._alone_success(fr, pos, _bits(t_to - t_from, bps), rate)
         own = fr.rx_mw[pos]
-        inner = sorted({t for g in others for t in (g.start_s, g.end_s) if t_from < t < t_to})
-        if not inner:  # one chunk: every other frame covers the whole span (the general case below)
-            interference = others[0].mw_at[nodes]
-            for g in others[1:]:
-                interference = interference + g.mw_at[nodes]
-            return np.exp(em.log_success(own / (noise + interference),
-                                         float(math.floor((t_to - t_from) * rate.bits_per_s + 1e-6)), rate))
+        if len(heard) == 1:  # chunks: alone, interfered, alone
+            g, mw = heard[0]
+            a, b = max(t_from, g.start_s), min(t_to, g.end_s)
+            log = em.log_success(own / (noise + mw), _bits(b - a, bps), rate)
+            alone_bits = _bits(a - t_from, bps) + _bits(t_to - b, bps)
+            if alone_bits:
+                log = log + alone_bits * self._alone_log_per_bit(fr, pos, rate)
+            return np.exp(log)
+        inner = sorted({t for g, _ in heard for t in (g.start_s, g.end_s) if t_from < t < t_to})
         cuts = [t_from, *inner, t_to]
         interference = np.zeros((len(cuts) - 1, own.size))
         last = len(cuts) - 1
-        for g in others:  # g is on in the chunks [lo, hi): the cuts are sorted
+        for g, mw in heard:  # g is on in the chunks [lo, hi): the cuts are sorted
             lo, hi = bisect_left(cuts, g.start_s), min(bisect_left(cuts, g.end_s), last)
             if lo < hi:
-                interference[lo:hi] += g.mw_at[nodes]  # (never negative outside the disk model)
-        bps = rate.bits_per_s
-        nbits = np.array([math.floor((b - a) * bps + 1e-6) for a, b in zip(cuts, cuts[1:])], dtype=float)[:, None]
+                interference[lo:hi] += mw  # (never negative outside the disk model)
+        nbits = np.floor(np.diff(cuts) * bps + 1e-6)[:, None]
         return np.exp(np.add.reduce(em.log_success(own / (noise + interference), nbits, rate), axis=0))
+
+    def _alone_success(self, fr: Frame, pos, nbits: float, rate: airtime.OfdmRate):
+        """P(``nbits`` bits of ``fr`` at ``rate`` are correct) without interference, at positions ``pos``."""
+        em, noise = self.p.error_model, self.p.noise_mw
+        if fr.lone is None:
+            return np.exp(em.log_success(fr.rx_mw[pos] / noise, nbits, rate))
+        lone = fr.lone.get((nbits, rate.mbps))
+        if lone is None:
+            lone = fr.lone[nbits, rate.mbps] = np.exp(em.log_success(fr.rx_mw / noise, nbits, rate))
+        return lone[pos]
+
+    def _alone_log_per_bit(self, fr: Frame, pos, rate: airtime.OfdmRate):
+        """ln P(one bit of ``fr`` at ``rate`` is correct) without interference, at positions ``pos``."""
+        em, noise = self.p.error_model, self.p.noise_mw
+        if fr.lone is None:
+            return em.log_success(fr.rx_mw[pos] / noise, 1.0, rate)
+        per_bit = fr.lone.get(rate.mbps)
+        if per_bit is None:
+            per_bit = fr.lone[rate.mbps] = em.log_success(fr.rx_mw / noise, 1.0, rate)
+        return per_bit[pos]
 
     def _sinr_db(self, fr: Frame, sel, nodes):
         """SINR of ``fr`` at its receivers ``nodes`` (``sel``: mask or positions in ``fr.rx_idx``)
@@ -428,14 +454,13 @@ class PhyLayer:
             g.peers.append(fr)
         r, mw = fr.rx_idx, fr.rx_mw
         if len(fr.peers) == 1:  # no frame that shares a receiver is on the air
-            self.total_mw[r], self.n_on_air[r] = mw, 1
+            self.total_mw[r] = mw
             if not self._starting and not self.ideal:  # nor is any receiver transmitting
                 self.det_frame[r], self.det_mw[r] = fr.id, mw
                 fr.win = None
                 return
         else:
             self.total_mw[r] += mw
-            self.n_on_air[r] += 1
         if self.ideal:
             transmitting = self.tx_end[r] > now
             fr.mw_at[r[transmitting]] *= -1.0  # marks a receiver that cannot hear this frame
@@ -566,12 +591,16 @@ class PhyLayer:
     def _off_air(self, fr: Frame) -> bool:
         """Take ``fr`` (ended) out of the power sums at its receivers; whether a peer is still on the air."""
         r = fr.rx_idx
-        if not any(g.on_air for g in fr.peers):  # no frame on the air reaches its receivers
-            self.total_mw[r], self.n_on_air[r] = 0.0, 0
+        on = [g for g in fr.peers if g.on_air]
+        if not on:  # no frame on the air reaches its receivers
+            self.total_mw[r] = 0.0
             return False
-        self.total_mw[r] -= fr.rx_mw
-        self.n_on_air[r] -= 1
-        self.total_mw[r[self.n_on_air[r] == 0]] = 0.0
+        # the sum of the peers on the air, anew (no drift from subtracting)
+        parts = [np.abs(g.mw_at[r]) for g in on] if self.ideal else [g.mw_at[r] for g in on]
+        total = parts[0]
+        for part in parts[1:]:
+            total = total + part
+        self.total_mw[r] = total
         return True
 
     def _end_ideal(self, fr: Frame):

@@ -53,10 +53,12 @@ def header_bytes(psid: int, payload_bytes: int, extensions: bool = False) -> int
     return n_header + 1 + psid_length(psid) + count_length(payload_bytes)
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class Wsm:
     """One WAVE Short Message; sizes in octets, time in s, power in dBm (``header_bytes``: the
-    WSMP-N and -T headers)."""
+    WSMP-N and -T headers, derived). Treated as a value: a relay sends a copy
+    (``dataclasses.replace``), nothing changes a WSM in place (not frozen only because frozen
+    dataclasses cost a microsecond more to build, once per frame)."""
 
     source: int
     serial: int
@@ -72,6 +74,7 @@ class Wsm:
     message_class: str = "road_safety"
     content: object = field(default=None, compare=False)
     """Opaque application data carried along (not part of the size on the air)."""
+    header_bytes: int = field(init=False, default=0)
 
     def __post_init__(self):
         if self.message_class not in MESSAGE_CLASSES:
@@ -79,7 +82,7 @@ class Wsm:
                              f"{', '.join(map(repr, MESSAGE_CLASSES))}")
         if self.payload_bytes < 0:
             raise ValueError(f"payload_bytes must be >= 0, not {self.payload_bytes}")
-        object.__setattr__(self, "header_bytes", header_bytes(self.psid, self.payload_bytes, self.extensions))
+        self.header_bytes = header_bytes(self.psid, self.payload_bytes, self.extensions)
         total = self.header_bytes + self.payload_bytes
         if total > self.max_length_bytes:
             raise WsmTooLong(
