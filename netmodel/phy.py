@@ -9,10 +9,14 @@ The state machine follows ns-3 3.44 (``phy-entity.cc``, ``ofdm-phy.cc``, ``inter
   SINR >= ``preamble_snr_db`` and RSSI >= ``preamble_rssi_dbm`` (always, without preamble
   detection) and the receiver locks onto it; frames arriving while a frame is locked (or while
   transmitting) are interference only (half-duplex);
-* the SIGNAL field (8 µs after the 32 µs preamble, 3 Mb/s) is judged at its end, the data field
-  at the frame's end; each span is cut into chunks of constant interference at the starts and ends
-  of the other frames on the air, and every chunk's bits are judged by the error model at that
-  chunk's SINR (ns-3 multiplies the same chunk success rates); a failed SIGNAL aborts the reception;
+* the SIGNAL field (8 µs after the 32 µs preamble, 3 Mb/s) is judged with the error model over its
+  whole span, the data field at the frame's end; each span is cut into chunks of constant
+  interference at the starts and ends of the other frames on the air that reach the receiver, and
+  every chunk's bits are judged by the error model at that chunk's SINR (ns-3 multiplies the same
+  chunk success rates); a failed SIGNAL aborts the reception at the SIGNAL end. The SIGNAL draw is
+  made at the window end with the frames on the air then (their ends are known), and judged again
+  at the SIGNAL end with the same draw only where a frame started in between (which can only lower
+  its success probability): the same outcome as judging it at its end, one stage fewer per frame;
 * the medium is busy (CCA) while a frame is locked, and while the energy of frames not locked
   onto reaches the CCA threshold; the MAC sees busy ends through ``tx_end``, ``rx_end``,
   ``cca_end`` and whether the last reception failed (EIFS), like ns-3's ChannelAccessManager.
@@ -163,7 +167,14 @@ class Frame:
     to share receivers with it, itself included, in start order (None once it has ended);
     ``win`` and ``locked``: the receivers detecting its preamble (None: all) and locked onto it,
     as (node indices, positions in ``rx_idx``); ``unlocked``: a receiver locked onto it was taken
-    away by another frame (it started to transmit)."""
+    away by another frame (it started to transmit).
+
+    The SIGNAL field is judged at the end of the detection window with the frames on the air
+    then (its uniforms drawn there): ``failing`` are the locked receivers that fail it (they stay
+    locked to its end), ``locked`` the others, whose reception state is set at once (``before``:
+    their earlier rx_end and rx_ok; ``busy_i``: their entry in the busy log). A frame that starts
+    during the SIGNAL field can only lower its success probability: it sets ``revise``, and the
+    outcome of ``locked`` is judged again at the SIGNAL end with the same uniforms ``sig_u``."""
 
     id: int
     sender: int
@@ -184,13 +195,19 @@ class Frame:
     win: tuple | None = _NOBODY
     locked: tuple = _NOBODY
     unlocked: bool = False
+    failing: tuple | None = None
+    sig_u: np.ndarray | None = None
+    before: tuple | None = None
+    busy_i: int = -1
+    revise: bool = False
     callbacks: list | None = None
     _ok = True  # (a SimPy event that succeeded, without value)
     _value = None
 
 
 class PhyLayer:
-    """The PHYs of all nodes as arrays; a frame is four scheduled stages (start, window end, SIGNAL end, end).
+    """The PHYs of all nodes as arrays; a frame is three scheduled stages (start, window end, end), and
+    a fourth at the SIGNAL end where a receiver fails the SIGNAL field or a frame starts during it.
 
     ``mac`` must provide ``pending`` (bool array: node needs its backoff updated before a busy
     start), ``stations`` (each with ``update_backoff()``), ``eifs``, ``tx_ended(node)`` and
@@ -411,6 +428,10 @@ class PhyLayer:
                 self._drop(ofr, ofr.rx_idx == sender, Reason.ABORTED_BY_TX)
                 state[sender] = -1
                 ofr.unlocked = True
+                if ofr.sig_u is not None and self.env.now < ofr.start_s + HEADER_S:
+                    mine = ofr.locked[0] == sender
+                    if _count(mine):
+                        self._undo_reception(ofr, mine)
         self.det_mw[sender] = 0.0
         if self.ideal:  # nor can it hear the frames on the air any more
             for ofr in self.active.values():
@@ -435,9 +456,9 @@ class PhyLayer:
 
     def _stage_window(self, fr: Frame):
         self._end_window(fr)
-        if fr.locked[0].size:
+        if fr.failing is not None:
             self._stage_at(fr, fr.start_s + HEADER_S - self.env.now, self._stage_signal)
-        else:  # nothing to judge at the SIGNAL end
+        else:  # nothing to do at the SIGNAL end unless a frame starts during it (``_start``)
             self._stage_at(fr, fr.end_s - self.env.now, self._end)
 
     def _stage_signal(self, fr: Frame):
@@ -452,6 +473,10 @@ class PhyLayer:
         fr.peers = [g for g in active.values() if (g.x_m - x) ** 2 + (g.y_m - y) ** 2 <= near2]
         for g in fr.peers[:-1]:  # (fr itself is the last one)
             g.peers.append(fr)
+            if g.sig_u is not None and not g.revise and now < g.start_s + HEADER_S:
+                g.revise = True  # fr may make the SIGNAL field of g fail where it passed
+                if g.failing is None:  # (else its SIGNAL stage revises it)
+                    call_at(self.env, g.start_s + HEADER_S - now, lambda _ev, g=g: self._revise_signal(g))
         r, mw = fr.rx_idx, fr.rx_mw
         if len(fr.peers) == 1:  # no frame that shares a receiver is on the air
             self.total_mw[r] = mw
@@ -525,10 +550,9 @@ class PhyLayer:
             if _count(lost):  # CCA busy while that energy lasts
                 lost = j[lost]
                 self._extend_cca(lost, self._energy_busy_until(lost, fr))
-        k = fr.locked[0]
-        if k.size:  # locked: CCA busy to the SIGNAL end
-            self.lock_frame[k] = fr.id
-            self._raise_cca(k, fr.start_s + HEADER_S)
+        if fr.locked[0].size:
+            self._notify_mac(fr.locked[0])
+            self._lock(fr)
 
     def _end_window_alone(self, fr: Frame):
         """``_end_window`` of a frame detected by all its receivers that no other frame overlaps."""
@@ -538,32 +562,83 @@ class PhyLayer:
         fr.locked, undetected, busy, n_loud, _ = fr.links.alone(self.p)
         if undetected.size and self._trace_failed:
             self._drop(fr, undetected, Reason.PREAMBLE_NOT_DETECTED)
-        if busy.size:  # CCA busy while its energy lasts, or to the SIGNAL end where locked
-            self.lock_frame[fr.locked[0]] = fr.id
-            until = np.empty(busy.size)
-            until[:n_loud], until[n_loud:] = fr.end_s, fr.start_s + HEADER_S
-            self._raise_cca(busy, until)
+        if busy.size:
+            self._notify_mac(busy)
+            if n_loud:  # CCA busy while its energy lasts
+                loud = busy[:n_loud]
+                self.cca_end[loud] = np.maximum(self.cca_end[loud], fr.end_s)
+                self._busy(loud, fr.end_s)
+            if fr.locked[0].size:
+                self._lock(fr)
+
+    def _lock(self, fr: Frame):
+        """The receivers ``fr.locked`` (their MACs told) lock onto ``fr`` and their SIGNAL field is
+        judged with the frames on the air now: those that fail it are CCA busy to its end
+        (``failing``); the others receive the frame (their state set now)."""
+        k, pos = fr.locked
+        self.lock_frame[k] = fr.id
+        u = self.uniform.take(k.size)
+        ok = u < self._success(fr, pos, k, fr.start_s + PREAMBLE_S, fr.start_s + HEADER_S, SIGNAL_RATE)
+        if _count(ok) < ok.size:
+            fail = ~ok
+            fr.failing = f, _ = k[fail], pos[fail]
+            self.cca_end[f] = np.maximum(self.cca_end[f], fr.start_s + HEADER_S)
+            self._busy(f, fr.start_s + HEADER_S)
+            k, pos, u = k[ok], pos[ok], u[ok]
+            fr.locked = k, pos
+        if k.size:
+            fr.sig_u, fr.before = u, (self.rx_end[k], self.rx_ok[k])
+            self.rx_end[k] = fr.end_s
+            self.rx_ok[k] = True
+            fr.busy_i = len(self._busy_log)
+            self._busy(k, fr.end_s)
 
     def _end_signal(self, fr: Frame):
-        if not fr.locked[0].size:
-            return
-        j, pos = self._still(self.lock_frame, fr, fr.locked) if fr.unlocked else fr.locked
-        if not j.size:
-            fr.locked = _NOBODY
-            return
-        ok = self.uniform.take(j.size) < self._success(fr, pos, j, fr.start_s + PREAMBLE_S, fr.start_s + HEADER_S,
-                                                     SIGNAL_RATE)
-        if _count(ok) < ok.size:
+        """SIGNAL end of a frame some locked receivers fail: they are free again."""
+        f, fpos = self._still(self.lock_frame, fr, fr.failing) if fr.unlocked else fr.failing
+        fr.failing = None
+        if f.size:
             if self._trace_failed:
-                self._drop(fr, pos[~ok], Reason.HEADER_ERROR)
-            self.lock_frame[j[~ok]] = -1
-            self._cca_from_energy(j[~ok], fr)
-            j, pos = j[ok], pos[ok]
-        fr.locked = j, pos
-        if j.size:  # (their medium is busy to the SIGNAL end: no idle slot to count)
-            self.rx_end[j] = fr.end_s
-            self.rx_ok[j] = True
-            self._busy(j, fr.end_s)
+                self._drop(fr, fpos, Reason.HEADER_ERROR)
+            self.lock_frame[f] = -1
+            self._cca_from_energy(f, fr)
+        if fr.revise:
+            self._revise_signal(fr)
+
+    def _revise_signal(self, fr: Frame):
+        """SIGNAL end of a frame another one started during: its receivers are judged again."""
+        fr.revise = False
+        k, pos = fr.locked  # (a receiver that started to transmit meanwhile has been undone)
+        if k.size:
+            ok = fr.sig_u < self._success(fr, pos, k, fr.start_s + PREAMBLE_S, fr.start_s + HEADER_S, SIGNAL_RATE)
+            if _count(ok) < ok.size:
+                fail = ~ok
+                if self._trace_failed:
+                    self._drop(fr, pos[fail], Reason.HEADER_ERROR)
+                f = k[fail]
+                self.lock_frame[f] = -1
+                self._undo_reception(fr, fail)
+                self._cca_from_energy(f, fr)
+        fr.sig_u = None
+
+    def _undo_reception(self, fr: Frame, sel):
+        """The receivers ``fr.locked[sel]`` (mask) do not receive ``fr`` after all: their state
+        before it comes back, their busy time ends now."""
+        k = fr.locked[0]
+        nodes = k[sel]
+        self.rx_end[nodes], self.rx_ok[nodes] = fr.before[0][sel], fr.before[1][sel]
+        _, t0, until = self._busy_log[fr.busy_i]
+        self._busy_log.append((nodes, t0, self.env.now))
+        self._keep_receiving(fr, ~sel)
+        self._busy_log[fr.busy_i] = (fr.locked[0], t0, until)
+
+    @staticmethod
+    def _keep_receiving(fr: Frame, keep):
+        """Only the receivers ``fr.locked[keep]`` (mask) still receive ``fr``."""
+        k, pos = fr.locked
+        fr.locked = k[keep], pos[keep]
+        fr.sig_u = fr.sig_u[keep]
+        fr.before = fr.before[0][keep], fr.before[1][keep]
 
     def _end(self, fr: Frame):
         del self.active[fr.id]

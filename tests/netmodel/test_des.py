@@ -8,6 +8,7 @@ from netmodel.config import NetworkConfig
 from netmodel.mac import AC_ORDER, SLOT_S
 from netmodel.network import Network
 from netmodel.trace import Kind, Reason, Trace
+from netmodel.wsmp import Wsm
 
 AIFS_VO_S = 32e-6 + 2 * SLOT_S
 PPDU_S = 496e-6  # 300 B payload, no WSMP header, 6 Mb/s (ns-3 framing)
@@ -82,6 +83,52 @@ def test_transmitting_node_cannot_receive():
     assert len(failed["reason"]) == 2 and not len(rows(net, Kind.RX_OK)["node"])
     # the later of the two simultaneous starts aborts its preamble detection
     assert set(failed["reason"]) <= {Reason.TRANSMITTING, Reason.ABORTED_BY_TX}
+
+
+@pytest.mark.parametrize("x2, received", [(100, False), (100, True)], ids=["strong", "weak"])
+def test_frame_starting_in_the_signal_field_of_another(x2, received):
+    # node 2 (100 m from node 0, -86.7 dBm: neither detected nor CCA busy) starts after node 1
+    # locked onto node 0's frame, inside its SIGNAL field: 40 m from node 1 it makes the SIGNAL
+    # fail there (SINR -5.3 dB); with node 1 10 m from node 0 the SIGNAL passes (SINR 28 dB)
+    x1 = 10 if received else 60
+    env, net = network([0, x1, x2], {"radio": {"error_model": "threshold"}})
+    at(env, 0.01, lambda: net.send(0, 300))
+    at(env, 0.01 + 20e-6, lambda: net.send(2, 300))
+    env.run(until=0.02)
+    t_a, t_b = rows(net, Kind.TX_START)["time_s"]
+    assert 4e-6 < t_b - t_a < 40e-6  # after node 1's detection window, before the SIGNAL end
+    failed = rows(net, Kind.RX_FAILED)
+    reasons = dict(zip(zip(failed["node"], failed["source"]), failed["reason"]))
+    assert reasons[(1, 2)] == Reason.BUSY_RECEIVING
+    ok = rows(net, Kind.RX_OK)
+    if received:
+        assert list(zip(ok["node"], ok["source"])) == [(1, 0)]
+        assert net.phy.rx_end[1] == pytest.approx(t_a + PPDU_S)
+    else:
+        assert reasons[(1, 0)] == Reason.HEADER_ERROR
+        assert failed["time_s"][(failed["node"] == 1) & (failed["source"] == 0)][0] == pytest.approx(t_a + 40e-6)
+        assert not len(ok["node"])
+        assert net.phy.rx_end[1] == 0.0  # never received anything
+        assert net.phy.cca_end[1] == pytest.approx(t_b + PPDU_S)  # node 2's energy, once node 1 is free
+
+
+def test_starting_to_transmit_in_the_signal_field_aborts_the_reception():
+    env, net = network([0, 20])
+    at(env, 0.01, lambda: net.send(0, 300))
+
+    def transmit_at_node_1():  # bypassing its MAC, which sees the medium busy
+        wsm = Wsm(source=1, serial=0, generated_s=env.now, payload_bytes=300)
+        idx, rx_dbm, *_ = net.channel.links(1, wsm.tx_power_dbm, net.rng)
+        net.phy.transmit(1, wsm, net.rate, 338, (idx, rx_dbm), net.channel.positions_m[1])
+
+    at(env, 0.01 + 20e-6, transmit_at_node_1)
+    env.run(until=0.02)
+    t_a = rows(net, Kind.TX_START)["time_s"][0]
+    assert 4e-6 < 0.01 + 20e-6 - t_a < 40e-6
+    failed = rows(net, Kind.RX_FAILED)
+    assert (Reason.ABORTED_BY_TX, 1, 0) in set(zip(failed["reason"], failed["node"], failed["source"]))
+    assert 1 not in rows(net, Kind.RX_OK)["node"]
+    assert net.phy.rx_end[1] == 0.0  # its medium is not busy with the frame it dropped
 
 
 def test_below_sensitivity_frames_are_not_even_interference():
