@@ -95,10 +95,6 @@ class Station:
         phy, n, now = self.phy, self.node, self.env.now
         return phy.rx_end.item(n) > now or phy.tx_end.item(n) > now or phy.cca_end.item(n) > now
 
-    @staticmethod
-    def _backoff_end(ac, grant):
-        return max(ac.backoff_start, grant + ac.aifsn * SLOT_S) + ac.slots * SLOT_S
-
     def update_backoff(self, grant=None):
         """Count down the idle slots elapsed so far (ns-3 ``UpdateBackoff``; an AC without
         slots left keeps its backoff start, which only matters through max() with later grants)."""
@@ -167,16 +163,12 @@ class Station:
             self.update_backoff(grant)
         ac.requested = True
         self._set_pending(True)
-        self._grant_and_restart(grant)
-
-    def _grant_and_restart(self, grant, timer=False):
-        """Transmit if an AC's backoff has ended, and time the next backoff end (``timer``: in the
-        callback of a backoff timer)."""
-        if not self._grant(grant, timer):
+        if not self._grant(grant):
             self._restart_timer(grant)
 
     def _grant(self, grant, timer=False) -> bool:
-        """Hand the frame of the AC whose backoff has ended to the PHY; whether one was sent.
+        """Hand the frame of the AC whose backoff has ended (at ``grant`` + AIFS + its slots) to the
+        PHY; whether one was sent (else the caller times the next backoff end).
 
         In a timer callback, without an internal collision, nothing else happens before the frame
         starts: the PHY may start it at once instead of through an event."""
@@ -228,7 +220,7 @@ class Station:
             if ac.requested:
                 if grant is None:
                     grant = self._grant_start()
-                end = self._backoff_end(ac, grant)
+                end = max(ac.backoff_start, grant + ac.aifsn * SLOT_S) + ac.slots * SLOT_S
                 if end > now + _EPS and (when is None or end < when):
                     when = end
         if when is None:
@@ -245,7 +237,8 @@ class Station:
         self._timer_at = self._timer = None
         grant = self._grant_start()
         self.update_backoff(grant)
-        self._grant_and_restart(grant, timer=True)
+        if not self._grant(grant, timer=True):
+            self._restart_timer(grant)
 
     def tx_ended(self):
         """Channel released after a broadcast: reset CW, post-transmission backoff, next frame."""

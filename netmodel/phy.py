@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy._core._multiarray_umath import count_nonzero as _count  # np.count_nonzero without its wrapper
+from numpy._core.multiarray import where as _where  # np.where without its dispatch wrapper
 
 from . import airtime
 from .airtime import HEADER_S, PREAMBLE_S, SIGNAL_RATE
@@ -126,7 +127,7 @@ class Links:
     not received); ``lone``: per (bits, Mb/s) the success probability of a frame received alone,
     per Mb/s the log success of one bit alone; and ``alone``; filled on use."""
 
-    __slots__ = ("rx_idx", "rx_dbm", "rx_mw", "mw_at", "lone", "_alone")
+    __slots__ = ("rx_idx", "rx_dbm", "rx_mw", "mw_at", "lone", "_alone", "_detect_mw")
 
     def __init__(self, rx_idx, rx_dbm, n: int):
         self.rx_idx, self.rx_dbm = rx_idx, rx_dbm
@@ -134,7 +135,15 @@ class Links:
         self.mw_at = np.zeros(n)
         self.mw_at[rx_idx] = self.rx_mw
         self.lone: dict[tuple, np.ndarray] = {}
-        self._alone = None
+        self._alone = self._detect_mw = None
+
+    def detect_mw(self, p: PhyParams):
+        """Per receiver, (1 + preamble SNR) x own power (mW), -inf below the preamble RSSI: the
+        preamble is detected where this reaches preamble SNR x (noise + total power on the air)
+        (SINR = own / (noise + total - own) >= preamble SNR, the total including the frame)."""
+        if self._detect_mw is None:
+            self._detect_mw = np.where(self.rx_dbm >= p.preamble_rssi_dbm, (1.0 + p.preamble_snr) * self.rx_mw, -np.inf)
+        return self._detect_mw
 
     def alone(self, p: PhyParams):
         """A frame that no other overlaps, at the end of its detection window on all receivers:
@@ -287,11 +296,7 @@ class PhyLayer:
         if len(frames) == 1:  # the energy that reaches the level is that of one frame
             return frames[0].end_s
         if len(frames) == 2 and not self.ideal:  # the general case below, written out for two frames
-            first = frames[0].mw_at[idx]
-            until = np.empty(idx.size)
-            until.fill(frames[1].end_s)
-            until[(first + frames[1].mw_at[idx]) - first < self.p.cca_mw] = frames[0].end_s
-            return until
+            return _where(frames[1].mw_at[idx] < self.p.cca_mw, frames[0].end_s, frames[1].end_s)
         ends = np.array([fr.end_s for fr in frames])
         mw = np.array([fr.mw_at[idx] for fr in frames])  # frames x receivers
         if self.ideal:  # (negative powers mark receivers that cannot hear a frame)
@@ -534,9 +539,7 @@ class PhyLayer:
         p = self.p
         total = self.total_mw[j]
         if p.preamble_detection:
-            mw = fr.rx_mw[pos]
-            ok = ((mw / (p.noise_mw + np.maximum(total - mw, 0.0))) >= p.preamble_snr) & (
-                fr.rx_dbm[pos] >= p.preamble_rssi_dbm)
+            ok = fr.links.detect_mw(p)[pos] >= (total + p.noise_mw) * p.preamble_snr
             n_ok = _count(ok)
         else:
             n_ok = j.size
