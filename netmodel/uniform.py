@@ -13,7 +13,7 @@ class UniformStream:
     """Consecutive U[0, 1) numbers of ``rng``, ``BLOCK`` at a time (a block's unused tail is dropped
     when a draw does not fit in it)."""
 
-    __slots__ = ("rng", "_block", "_values", "_i")
+    __slots__ = ("rng", "_block", "_i")
 
     def __init__(self, rng: np.random.Generator):
         self.rng = rng
@@ -21,7 +21,6 @@ class UniformStream:
 
     def _refill(self):
         self._block = self.rng.random(BLOCK)
-        self._values = self._block.tolist()
         self._i = 0
 
     def take(self, k: int) -> np.ndarray:
@@ -42,4 +41,4 @@ class UniformStream:
             self._refill()
             i = 0
         self._i = i + 1
-        return min(int(self._values[i] * n), n - 1)
+        return min(int(self._block.item(i) * n), n - 1)
