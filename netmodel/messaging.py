@@ -29,6 +29,7 @@ forwards only messages whose source is ahead (larger x) of the relay.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -137,14 +138,14 @@ class Messaging:
     # -- forwarding --------------------------------------------------------------------------
     def _distance_m(self, a: int, b: int) -> float:
         pos = self.net.channel.positions_m
-        return float(np.hypot(pos[a, 0] - pos[b, 0], pos[a, 1] - pos[b, 1]))
+        return math.dist(pos[a].tolist(), pos[b].tolist())
 
     def _schedule_forward(self, node, wsm, sender) -> None:
         r = self.relay
         if r.policy == "none" or wsm.hop_count + 1 >= r.max_hops or node == wsm.source:
             return
         pos = self.net.channel.positions_m
-        if r.direction == "backward" and not pos[wsm.source, 0] > pos[node, 0]:
+        if r.direction == "backward" and not pos.item(wsm.source, 0) > pos.item(node, 0):
             return
         d = self._distance_m(node, sender)
         if r.policy == "flooding":
