@@ -1,7 +1,9 @@
 """The results folder of a run: config.toml, vehicles.parquet, messages.parquet, summary.json.
 
 Parquet files are written in row groups as the run goes (every ``flush_steps`` steps) and
-closed on every exit path, so a failed or interrupted run keeps what it produced.
+closed on every exit path, so a failed or interrupted run keeps what it produced. Numeric
+columns go between numpy and Arrow through their buffers (``numbers_array``, ``numbers_of``):
+``pa.array`` and ``Array.to_numpy`` import pandas (0.3 s) to look for pandas types.
 """
 from __future__ import annotations
 
@@ -29,9 +31,44 @@ VEHICLE_SCHEMA = pa.schema([
 
 HANDED_OVER = "handed_over"
 """Extra kind in messages.parquet: a delivered message handed to the controller at a step."""
-_KIND_NAMES = np.array([k.name.lower() for k in Kind] + [HANDED_OVER], dtype=object)
-_REASON_NAMES = np.array([r.name.lower() if r else "" for r in Reason], dtype=object)
 _FLOAT_COLUMNS = ("time_s", "rx_power_dbm", "sinr_db", "delay_s")
+
+
+def numbers_array(values, type_: pa.DataType) -> pa.Array:
+    """A numeric or boolean Arrow array without nulls (NaN stays a value), from numpy's buffer."""
+    if pa.types.is_boolean(type_):
+        data = np.packbits(np.asarray(values, dtype=bool), bitorder="little")
+    else:
+        data = np.ascontiguousarray(values, dtype=type_.to_pandas_dtype())
+    return pa.Array.from_buffers(type_, len(values), [None, pa.py_buffer(data)])
+
+
+def numbers_of(array: pa.Array) -> np.ndarray:
+    """A numeric or boolean Arrow array without nulls as numpy, from its buffer (read-only)."""
+    if array.null_count:
+        raise ValueError(f"numbers_of: {array.null_count} nulls in a {array.type} array")
+    start, stop = array.offset, array.offset + len(array)
+    data = np.frombuffer(array.buffers()[1], dtype=np.uint8 if array.type == pa.bool_() else
+                         array.type.to_pandas_dtype())
+    if array.type == pa.bool_():
+        return np.unpackbits(data, bitorder="little", count=stop)[start:].astype(bool)
+    return data[start:stop]
+
+
+def _strings(strings: list[str]) -> pa.Array:
+    """A string Arrow array from its offsets and UTF-8 data."""
+    raw = [s.encode() for s in strings]
+    offsets = np.r_[0, np.cumsum([len(b) for b in raw])].astype(np.int32)
+    return pa.Array.from_buffers(pa.string(), len(raw), [None, pa.py_buffer(offsets), pa.py_buffer(b"".join(raw))])
+
+
+def _names(names: pa.Array, codes) -> pa.Array:
+    """``names[codes]`` as a string array; code -1 is the last name (as in numpy indexing)."""
+    return names.take(numbers_array(np.asarray(codes, dtype=np.int64) % len(names), pa.int64()))
+
+
+_KIND_NAMES = _strings([k.name.lower() for k in Kind] + [HANDED_OVER])
+_REASON_NAMES = _strings([r.name.lower() if r else "" for r in Reason])
 
 
 class ParquetSink:
@@ -41,8 +78,9 @@ class ParquetSink:
         self.path, self.schema = path, schema
         self._writer = pq.ParquetWriter(path, schema)
 
-    def write(self, columns: dict) -> None:
-        table = pa.table(columns, schema=self.schema)
+    def write(self, columns: dict[str, pa.Array]) -> None:
+        """One row group of the schema's columns (Arrow arrays of equal length; none: nothing)."""
+        table = pa.Table.from_arrays([columns[f.name] for f in self.schema], schema=self.schema)
         if table.num_rows:
             self._writer.write_table(table)
 
@@ -69,7 +107,8 @@ class Recorder:
 
     def __init__(self, out: Path, ids: list[str], trace: Trace, flush_steps: int = 50) -> None:
         self.out, self.ids, self.trace = out, list(ids), trace
-        self._names = np.array(self.ids + [""], dtype=object)  # index -1 -> ""
+        self._index = {vid: i for i, vid in enumerate(self.ids)}
+        self._names = _strings(self.ids + [""])  # node -1 -> ""
         self.vehicles = ParquetSink(out / "vehicles.parquet", VEHICLE_SCHEMA)
         self.messages = ParquetSink(out / "messages.parquet", _message_schema())
         self.flush_steps = flush_steps
@@ -100,17 +139,20 @@ class Recorder:
 
     def flush(self) -> None:
         """Write the rows gathered since the last flush."""
-        self.vehicles.write(self._rows)
+        rows = {f.name: numbers_array(self._rows[f.name], f.type) for f in VEHICLE_SCHEMA if f.type != pa.string()}
+        rows["vehicle"] = _names(self._names, [self._index[v] for v in self._rows["vehicle"]])
+        self.vehicles.write(rows)
         self._rows = {k: [] for k in self._rows}
         trace, handed = self.trace.drain(), self._handed_columns()
         data = {c: np.concatenate([trace[c], handed[c]]) for c in TRACE_COLUMNS}
         order = np.argsort(data["time_s"], kind="stable")
         data = {c: v[order] for c, v in data.items()}
-        data["kind"] = _KIND_NAMES[data["kind"]]
-        data["reason"] = _REASON_NAMES[data["reason"]]
+        out = {f.name: numbers_array(data[f.name], f.type) for f in self.messages.schema if f.type != pa.string()}
+        out["kind"] = _names(_KIND_NAMES, data["kind"])
+        out["reason"] = _names(_REASON_NAMES, data["reason"])
         for col, name in (("node", "vehicle"), ("source", "source_vehicle"), ("sender", "sender_vehicle")):
-            data[name] = self._names[data[col]]
-        self.messages.write(data)
+            out[name] = _names(self._names, data[col])
+        self.messages.write(out)
 
     def close(self) -> None:
         """Flush what is left and close both files (safe to call twice)."""

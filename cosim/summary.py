@@ -4,7 +4,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.parquet as pq
+
+from cosim.recorder import numbers_of
 
 BRAKE_MPS2 = -0.01
 """A command below this is braking (first_brake_s); above -BRAKE_MPS2 it accelerates."""
@@ -74,14 +77,37 @@ def _leader_to_tail(kind, source, node, delay_s, hops, n_vehicles: int) -> dict:
                          for q, p in (("p50", 50), ("p95", 95), ("max", 100))}}
 
 
+def _columns(path: Path, columns: list[str] | None = None) -> dict[str, np.ndarray] | None:
+    """A Parquet file's columns as numpy arrays, None if there is no file. A string column comes
+    as ``(codes, names)``: its values are ``names[codes]`` (read as Arrow, not as Python objects)."""
+    if not path.exists():
+        return None
+    table = pq.ParquetFile(path).read(columns=columns)
+    out = {}
+    for name in table.column_names:
+        col = table[name].combine_chunks()
+        if col.type == pa.string():
+            d = col.dictionary_encode()
+            out[name] = (numbers_of(d.indices), d.dictionary.to_pylist())
+        else:
+            out[name] = numbers_of(col)
+    return out
+
+
+def _is(column: tuple[np.ndarray, list[str]], value: str) -> np.ndarray:
+    """Where a ``(codes, names)`` column holds ``value``."""
+    codes, names = column
+    return codes == names.index(value) if value in names else np.zeros(codes.size, dtype=bool)
+
+
 def _network(path: Path, n_vehicles: int) -> dict:
     names = ["kind", "delay_s", "source", "node", "hops"]
-    m = pq.read_table(path, columns=names).to_pydict() if path.exists() else {k: [] for k in names}
-    kind = np.array(m["kind"], dtype=object)
-    delay = np.array(m["delay_s"], dtype=float)
-    count = lambda k: int((kind == k).sum())  # noqa: E731
+    m = _columns(path, names) or {"kind": (np.zeros(0, np.int64), []),
+                                   **{k: np.zeros(0) for k in names[1:]}}
+    kind, delay = m["kind"], m["delay_s"]
+    count = lambda k: int(_is(kind, k).sum())  # noqa: E731
     generated, delivered = count("generated"), count("delivered")
-    d_ms = delay[kind == "delivered"] * 1e3
+    d_ms = delay[_is(kind, "delivered")] * 1e3
     pct = (lambda q: float(np.percentile(d_ms, q)) if d_ms.size else None)
     return {
         "generated": generated, "delivered": delivered,
@@ -91,23 +117,21 @@ def _network(path: Path, n_vehicles: int) -> dict:
         "budget_violations": count("budget_dropped"), "duplicates_suppressed": count("duplicate_dropped"),
         "stale_dropped": count("stale_dropped"), "lost_impairment": count("lost"),
         "forwarded": count("forwarded"), "transmissions": count("tx_start"),
-        "leader_to_tail": _leader_to_tail(kind, np.array(m["source"]), np.array(m["node"]), delay,
-                                          np.array(m["hops"]), n_vehicles),
+        "leader_to_tail": _leader_to_tail(np.array(kind[1], dtype=object)[kind[0]], m["source"], m["node"],
+                                          delay, m["hops"], n_vehicles),
     }
 
 
 def summarize(out: Path, scenario, collisions: list, wall_s: float, busy_ratio=None) -> dict:
     """The metrics of the tables written to ``out`` so far (a failed run summarises its part);
     ``busy_ratio``: per-vehicle channel busy ratios, if the network ran."""
-    path = out / "vehicles.parquet"
-    table = pq.read_table(path).to_pydict() if path.exists() else None
+    cols = _columns(out / "vehicles.parquet")
     step = scenario.run.step_s
     per_vehicle, simulated, min_gap = {}, 0.0, None
-    if table and table["t_s"]:
-        cols = {k: np.asarray(v) for k, v in table.items()}
+    if cols and cols["t_s"].size:
         simulated = float(cols["t_s"].max()) + step
         for vid in [v.id for v in scenario.vehicles]:
-            sel = cols["vehicle"] == vid
+            sel = _is(cols["vehicle"], vid)
             rows = {k: v[sel] for k, v in cols.items() if k != "vehicle"}
             per_vehicle[vid] = _vehicle(rows, step)
         gaps = [v["min_gap_m"] for v in per_vehicle.values() if v["min_gap_m"] is not None]
