@@ -14,10 +14,15 @@ neither clips at the vType's maxSpeed, so the adapter clips.
 
 Positions x_m are front-bumper positions in metres from the road's start; on the ring they are
 unwrapped (start position plus SUMO's odometer), so they keep increasing across laps.
+
+The road network (netconvert, 0.1 s) is built once per road and kept in the user cache,
+``$XDG_CACHE_HOME/v2x-cosim/sumo-net`` (default ``~/.cache``), under a hash of netconvert's input
+files, options and binary; every run folder gets its own copy.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 import shutil
@@ -36,6 +41,7 @@ with redirect_stdout(StringIO()):  # libsumo prints a pyarrow version warning on
 ROADS = ("straight", "ring")
 COLLISION_ACTIONS = ("warn", "teleport", "remove")
 RING_EDGES = 4  # the ring is this many equal edges (netconvert rejects an edge from a node to itself)
+NETCONVERT_OPTIONS = ("--no-internal-links", "--no-turnarounds", "--no-warnings")
 
 
 @dataclass(frozen=True)
@@ -272,11 +278,7 @@ def _write_inputs(run_dir: Path, road: str, length_m: float, vtype: VehicleType,
     nod, edg, net = run_dir / "road.nod.xml", run_dir / "road.edg.xml", run_dir / "road.net.xml"
     _write_xml(nod, "nodes", [("node", {"id": i, "x": f"{x:.4f}", "y": f"{y:.4f}"}) for i, x, y in nodes])
     _write_xml(edg, "edges", [("edge", {**e, "numLanes": "1"}) for e in edges])
-    proc = subprocess.run([_binary("netconvert"), "--node-files", str(nod), "--edge-files", str(edg),
-                           "-o", str(net), "--no-internal-links", "--no-turnarounds", "--no-warnings"],
-                          capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise RuntimeError(f"netconvert failed on {edg}: {proc.stderr.strip()}")
+    _netconvert(nod, edg, net)
 
     n_edges = 1 if road == "straight" else RING_EDGES
     seg = length_m / n_edges
@@ -299,6 +301,36 @@ def _write_inputs(run_dir: Path, road: str, length_m: float, vtype: VehicleType,
     _write_xml(add_path, "additional", add)
     _write_xml(rou_path, "routes", rou)
     return net, add_path, rou_path
+
+
+def _netconvert(nod: Path, edg: Path, net: Path) -> None:
+    """Build ``net`` from the node and edge files (all in one folder), or copy it from the cache."""
+    binary = _binary("netconvert")
+    stat = os.stat(binary)
+    key = hashlib.sha256(b"\0".join([nod.read_bytes(), edg.read_bytes(), " ".join(NETCONVERT_OPTIONS).encode(),
+                                     f"{binary} {stat.st_size} {stat.st_mtime_ns}".encode()])).hexdigest()
+    cached = _cache_dir() / f"{key}.net.xml"
+    if cached.is_file():
+        shutil.copyfile(cached, net)
+        return
+    # relative names, so that the header netconvert writes into the network names no folder
+    proc = subprocess.run([binary, "--node-files", nod.name, "--edge-files", edg.name, "-o", net.name,
+                           *NETCONVERT_OPTIONS], cwd=net.parent, capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise RuntimeError(f"netconvert failed on {edg}: {proc.stderr.strip()}")
+    try:  # a unique name renamed into place: concurrent runs never see a partial file
+        cached.parent.mkdir(parents=True, exist_ok=True)
+        partial = cached.with_name(f"{key}.{os.getpid()}.partial")
+        shutil.copyfile(net, partial)
+        os.replace(partial, cached)
+    except OSError:  # no writable cache: every run builds its network
+        pass
+
+
+def _cache_dir() -> Path:
+    """The folder of cached road networks."""
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "v2x-cosim" / "sumo-net"
 
 
 def _write_xml(path: Path, root: str, children: list) -> None:

@@ -46,6 +46,19 @@ def test_vehicles_start_exactly_where_and_as_fast_as_given(sim, tmp_path, capfd)
     assert capfd.readouterr() == ("", "")  # no SUMO console output
 
 
+def test_the_road_network_is_built_once_per_road_and_copied_from_the_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    cache = tmp_path / "cache" / "v2x-cosim" / "sumo-net"
+    runs = {}
+    for name, road, length_m in (("a", "straight", 1000.0), ("b", "straight", 1000.0), ("c", "ring", 1000.0)):
+        with SumoSim(tmp_path / name, road, length_m, VT, [VehicleStart("v1", 100.0, 10.0)], 0.1) as s:
+            s.step(np.zeros(1))
+            runs[name] = ((tmp_path / name / "road.net.xml").read_bytes(), s.truth().x_m.tolist())
+        assert len(list(cache.iterdir())) == (1 if name != "c" else 2)  # one network per road
+    assert runs["a"] == runs["b"] and runs["c"][0] != runs["a"][0]
+    assert str(tmp_path).encode() not in runs["a"][0]  # the header names the inputs without a folder
+
+
 @pytest.mark.parametrize("v0, u, v_expected", [
     (20.0, [1.3, 0.77, 5.0], None),          # accelerating
     (20.0, [-2.7, -5.0, -0.1], None),        # braking
