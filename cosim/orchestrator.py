@@ -81,13 +81,14 @@ def run(scenario: Scenario, out: Path, gui: bool = False, quiet: bool = False) -
     stop = StopRequest()
     previous = stop.install()
     try:
+        transport = _transport(scenario, out)
+        transport.launch()  # agent processes start while SUMO and the network are set up
         sim = SumoSim(out / "sumo", scenario.road.kind, scenario.road.length_m,
                       VehicleType(p.length, p.min_gap, p.a_max, p.v_max),
                       [VehicleStart(v.id, v.x_m, v.v_mps) for v in scenario.vehicles],
                       run_cfg.step_s, seed=run_cfg.seed, gui=gui)
         link = V2xLink(scenario.network, ids, scenario.road.kind, scenario.road.length_m, run_cfg.seed)
         recorder = Recorder(out, ids, link.trace)
-        transport = _transport(scenario, out)
         transport.start()
         progress = Progress(n_steps, not quiet)
         deliveries, colliding = [[] for _ in ids], set()

@@ -1,8 +1,8 @@
 """How the orchestrator reaches the vehicle controllers: in-process calls or agent processes over zenoh.
 
-Both transports have one interface (``start``, ``step``, ``close``, ``wall_barrier_s``) and give
-identical replies for identical ticks: the agents run the same ``VehicleHost`` and MessagePack
-carries floats as IEEE doubles.
+Both transports have one interface (``launch``, ``start``, ``step``, ``close``,
+``wall_barrier_s``) and give identical replies for identical ticks: the agents run the same
+``VehicleHost`` and MessagePack carries floats as IEEE doubles.
 """
 from __future__ import annotations
 
@@ -67,8 +67,14 @@ class InprocTransport:
         self.wall_barrier_s: list[float] = []
         """Wall time of each step's controller calls (s)."""
 
-    def start(self) -> None:
+    def launch(self) -> None:
+        """Make the hosts."""
         self._hosts = {v: VehicleHost(v, i, cfg) for v, i, cfg in self._entries}
+
+    def start(self) -> None:
+        """Make the hosts unless ``launch`` did."""
+        if not self._hosts:
+            self.launch()
 
     def step(self, ticks: list[Tick]) -> list[Reply]:
         """Each vehicle's reply to its tick, in the order of ``ticks``."""
@@ -128,8 +134,8 @@ class ZenohTransport:
         self._next_poll = 0.0
         self._closed = False
 
-    def start(self) -> None:
-        """Open the session, spawn the agents and wait until each one's liveliness token is there."""
+    def launch(self) -> None:
+        """Open the session and spawn the agents; returns at once (they start meanwhile)."""
         if self._session is not None or self._closed:
             raise RuntimeError("a ZenohTransport starts once")
         if self._endpoint:
@@ -157,6 +163,12 @@ class ZenohTransport:
                      "--connect", connect, "--hosts", str(hosts), "--mode", mode],
                     stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=log,
                     start_new_session=True)  # Ctrl-C reaches the orchestrator only
+
+    def start(self) -> None:
+        """Launch (unless done) and wait up to start_timeout_s until each agent's liveliness
+        token is there."""
+        if self._session is None:
+            self.launch()
         self._await(self._alive, self._start_timeout_s, "liveliness token")
 
     def step(self, ticks: list[Tick]) -> list[Reply]:
