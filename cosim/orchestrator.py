@@ -128,14 +128,20 @@ def run(scenario: Scenario, out: Path, gui: bool = False, quiet: bool = False) -
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-        for part in (transport, sim, recorder):
-            if part is not None:
-                part.close()
-        wall = time.perf_counter() - t_wall
-        result = {**base, "status": status, "error": error, "steps": done,
-                  "wall_time_s": wall, **summary.summarize(out, scenario, collisions, wall,
-                                                           link.busy_ratio() if link is not None else None)}
-        write_json(out / "summary.json", result)
+        if transport is not None:
+            transport.stop()  # the agents exit while the files are closed and summarised
+        try:
+            for part in (sim, recorder):
+                if part is not None:
+                    part.close()
+            wall = time.perf_counter() - t_wall
+            result = {**base, "status": status, "error": error, "steps": done,
+                      "wall_time_s": wall, **summary.summarize(out, scenario, collisions, wall,
+                                                               link.busy_ratio() if link is not None else None)}
+            write_json(out / "summary.json", result)
+        finally:
+            if transport is not None:
+                transport.close()
     return result
 
 

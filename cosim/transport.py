@@ -1,6 +1,6 @@
 """How the orchestrator reaches the vehicle controllers: in-process calls or agent processes over zenoh.
 
-Both transports have one interface (``launch``, ``start``, ``step``, ``close``,
+Both transports have one interface (``launch``, ``start``, ``step``, ``stop``, ``close``,
 ``wall_barrier_s``) and give identical replies for identical ticks: the agents run the same
 ``VehicleHost`` and MessagePack carries floats as IEEE doubles.
 """
@@ -84,6 +84,10 @@ class InprocTransport:
         self.wall_barrier_s.append(time.perf_counter() - t0)
         return replies
 
+    def stop(self) -> None:
+        """Drop the hosts (nothing runs in the background: the same as ``close``)."""
+        self.close()
+
     def close(self) -> None:
         self._hosts = {}
 
@@ -132,7 +136,7 @@ class ZenohTransport:
         self._replies: dict[str, list[Reply]] = {}
         self._step: int | None = None
         self._next_poll = 0.0
-        self._closed = False
+        self._stopped = self._closed = False
 
     def launch(self) -> None:
         """Open the session and spawn the agents; returns at once (they start meanwhile)."""
@@ -193,14 +197,19 @@ class ZenohTransport:
         by_vehicle = {r.vehicle: r for rs in self._replies.values() for r in rs}
         return [by_vehicle[t.vehicle] for t in ticks]
 
-    def close(self) -> None:
-        """Send the stop message, wait up to STOP_WAIT_S for the agents, kill the rest, close."""
-        if self._closed:
-            return
-        self._closed = True
-        if self._session is not None:
+    def stop(self) -> None:
+        """Send the stop message (once) and return; the agents exit meanwhile."""
+        if self._session is not None and not self._stopped:
             self._session.put(bus.stop_key(self.run_id), b"",
                               congestion_control=zenoh.CongestionControl.BLOCK)
+        self._stopped = True
+
+    def close(self) -> None:
+        """Stop, wait up to STOP_WAIT_S for the agents, kill the rest, close."""
+        if self._closed:
+            return
+        self.stop()
+        self._closed = True
         deadline = time.monotonic() + STOP_WAIT_S
         for proc in self.processes.values():
             try:
