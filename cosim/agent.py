@@ -69,7 +69,7 @@ def run(run_id: str, agent_id: str, connect: list[str], hosts: list[VehicleHost]
         if sample.kind == zenoh.SampleKind.DELETE:
             events.put((_GONE, b""))
 
-    with zenoh.open(bus.zenoh_config(connect=connect, mode=mode)) as session:
+    with bus.open_session(bus.zenoh_config(connect=connect, mode=mode)) as session:
         # callback subscribers live as long as the session; the token as long as its object
         session.liveliness().declare_subscriber(orchestrator, on_orchestrator)
         if not list(session.liveliness().get(orchestrator, timeout=START_TIMEOUT_S)):
@@ -87,7 +87,7 @@ def run(run_id: str, agent_id: str, connect: list[str], hosts: list[VehicleHost]
                 traceback.print_exc()
                 events.put((_CRASH, b""))
 
-        session.declare_subscriber(bus.tick_key(run_id, agent_id), on_tick)
+        session.declare_subscriber(bus.tick_key(run_id, agent_id), bus.direct(on_tick))
         token = session.liveliness().declare_token(bus.alive_key(run_id, agent_id))  # ready
         event = events.get()
         token.undeclare()
