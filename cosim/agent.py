@@ -11,6 +11,7 @@ liveliness token goes away (or is not there at start). It writes to stderr only.
 from __future__ import annotations
 
 import argparse
+import os
 import queue
 import sys
 import traceback
@@ -69,7 +70,7 @@ def run(run_id: str, agent_id: str, connect: list[str], hosts: list[VehicleHost]
         if sample.kind == zenoh.SampleKind.DELETE:
             events.put((_GONE, b""))
 
-    with bus.open_session(bus.zenoh_config(connect=connect, mode=mode)) as session:
+    with zenoh.open(bus.zenoh_config(connect=connect, mode=mode)) as session:
         # callback subscribers live as long as the session; the token as long as its object
         session.liveliness().declare_subscriber(orchestrator, on_orchestrator)
         if not list(session.liveliness().get(orchestrator, timeout=START_TIMEOUT_S)):
@@ -111,6 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--mode", choices=("peer", "client"), default="peer",
                     help="zenoh mode: peer of the orchestrator, client of a router")
     args = ap.parse_args(argv)
+    os.environ.setdefault("ZENOH_RUNTIME", bus.AGENT_RUNTIME)  # before zenoh starts
     hosts = [VehicleHost(v, i, cfg) for v, i, cfg in decode_hosts(args.hosts.read_bytes())]
     try:
         return run(args.run_id, args.agent, args.connect, hosts, args.mode)

@@ -5,24 +5,25 @@ agent a peer connecting to it; with a zenoh router everyone is a client of the r
 does not forward between peers). Every key lives under ``cosim/<run_id>/`` so that two runs on one
 machine or one router never see each other.
 
-Threads: each message of the lockstep loop is small and answered at once, so the sessions run
-zenoh on one worker thread (``RUNTIME``) and the answering callbacks on that thread too
-(``direct``). With zenoh's defaults a tick woke three threads in an agent (network, callback,
-transmit): 40 context switches per step in 5 agents and 25 in the orchestrator, against 6 and 9.
+Threads: an agent runs zenoh on one worker thread (``AGENT_RUNTIME``) and answers a tick in its
+callback on that thread (``direct``); with zenoh's defaults a tick woke three threads in an agent
+(network, callback, transmit): 40 context switches per step in 5 agents, against 6. The
+orchestrator keeps zenoh's threads (its main thread holds the GIL while it computes, and a
+single worker waiting for the GIL in a callback would hold up the ticks still to be sent) and
+takes the replies on the network threads (``direct``).
 """
 from __future__ import annotations
 
 import json
-import os
 import socket
 from collections.abc import Callable, Sequence
 
 import zenoh
 
-RUNTIME = ("(app: (worker_threads: 1), rx: (handover: app), tx: (handover: app), "
-           "acc: (handover: app), net: (handover: app))")
-"""zenoh's runtimes (environment variable ZENOH_RUNTIME) of a process that opens a session with
-``open_session``: every one handed over to a single worker thread."""
+AGENT_RUNTIME = ("(app: (worker_threads: 1), rx: (handover: app), tx: (handover: app), "
+                 "acc: (handover: app), net: (handover: app))")
+"""zenoh's runtimes in an agent process (environment variable ZENOH_RUNTIME, read when zenoh
+first starts in a process; a value already set wins): all handed over to one worker thread."""
 CONNECT_TIMEOUT_MS = 10_000
 """How long opening a session waits for its connect endpoints before failing (ms)."""
 
@@ -51,13 +52,6 @@ def zenoh_config(listen: str | None = None, connect: Sequence[str] = (), *,
                        ("connect/exit_on_failure", True)):
         cfg.insert_json5(key, json.dumps(value))
     return cfg
-
-
-def open_session(config: zenoh.Config) -> zenoh.Session:
-    """``zenoh.open`` with the runtime ``RUNTIME``, unless ZENOH_RUNTIME is set (zenoh reads it
-    when it first starts in the process, so it applies to every later session there as well)."""
-    os.environ.setdefault("ZENOH_RUNTIME", RUNTIME)
-    return zenoh.open(config)
 
 
 def direct(callback: Callable[[zenoh.Sample], None]) -> zenoh.handlers.Callback:

@@ -3,6 +3,7 @@
 Step k (t_k -> t_{k+1}): read ground truth and sensing from SUMO at t_k; hand every controller
 its sensing and the V2X deliveries of the last step (a barrier: every reply or an error); give
 their beacons to the network model and run it to t_{k+1}; apply the commands in SUMO and step it.
+The results of step k are written while the controllers answer step k+1.
 """
 from __future__ import annotations
 
@@ -77,8 +78,17 @@ def run(scenario: Scenario, out: Path, gui: bool = False, quiet: bool = False) -
     n_steps = int(round(run_cfg.duration_s / run_cfg.step_s))
     status, error, collisions, done = "ok", None, [], 0
     t_wall = time.perf_counter()
-    sim = transport = recorder = link = None
+    sim = transport = recorder = link = pending = None
     stop = StopRequest()
+
+    def record() -> None:
+        """Write the rows of the last step (they wait for the next step's ``send``)."""
+        nonlocal pending, done
+        if pending is not None:
+            rows, pending = pending, None
+            recorder.step(*rows)
+            done += 1
+
     previous = stop.install()
     try:
         transport = _transport(scenario, out)
@@ -102,14 +112,15 @@ def run(scenario: Scenario, out: Path, gui: bool = False, quiet: bool = False) -
                        for i, vid in enumerate(ids)]
             ticks = [Tick(k, vid, _sense(scenario, truth, i), deliveries[i], reports)
                      for i, vid in enumerate(ids)]
-            replies = transport.step(ticks)
+            transport.send(ticks)
+            record()  # while the controllers answer
+            replies = transport.receive()
             u = np.array([r.u_mps2 for r in replies])
             beacons = [(r.vehicle, b) for r in replies for b in r.beacons]
             next_deliveries = link.advance(t, run_cfg.step_s, truth.x_m, truth.v_mps, beacons)
             step_collisions = sim.step(u)
             after = sim.truth()
-            recorder.step(_rows(truth, after, replies, ticks), _handed(link, deliveries, t))
-            done += 1
+            pending = (_rows(truth, after, replies, ticks), _handed(link, deliveries, t))
             pairs = {(c.collider, c.victim) for c in step_collisions}
             collisions += [c for c in step_collisions if (c.collider, c.victim) not in colliding]
             colliding = pairs  # SUMO repeats a collision every step while the vehicles overlap
@@ -131,6 +142,8 @@ def run(scenario: Scenario, out: Path, gui: bool = False, quiet: bool = False) -
         if transport is not None:
             transport.stop()  # the agents exit while the files are closed and summarised
         try:
+            if recorder is not None:
+                record()
             for part in (sim, recorder):
                 if part is not None:
                     part.close()

@@ -1,8 +1,8 @@
 """How the orchestrator reaches the vehicle controllers: in-process calls or agent processes over zenoh.
 
-Both transports have one interface (``launch``, ``start``, ``step``, ``stop``, ``close``,
-``wall_barrier_s``) and give identical replies for identical ticks: the agents run the same
-``VehicleHost`` and MessagePack carries floats as IEEE doubles.
+Both transports have one interface (``launch``, ``start``, ``send`` and ``receive`` or both in
+one ``step``, ``stop``, ``close``, ``wall_barrier_s``) and give identical replies for identical
+ticks: the agents run the same ``VehicleHost`` and MessagePack carries floats as IEEE doubles.
 """
 from __future__ import annotations
 
@@ -57,13 +57,30 @@ def _check_ticks(ticks: list[Tick], vehicles: Collection[str], last_step: int | 
     return step
 
 
-class InprocTransport:
-    """The controllers called directly in this process (for sweeps)."""
+class _Lockstep:
+    """``step``: ``send`` then ``receive``; between the two the caller may do other work while the
+    controllers answer."""
+
+    def send(self, ticks: list[Tick]) -> None:
+        raise NotImplementedError
+
+    def receive(self) -> list[Reply]:
+        raise NotImplementedError
+
+    def step(self, ticks: list[Tick]) -> list[Reply]:
+        """Each vehicle's reply to its tick, in the order of ``ticks``."""
+        self.send(ticks)
+        return self.receive()
+
+
+class InprocTransport(_Lockstep):
+    """The controllers called directly in this process (for sweeps); they answer in ``send``."""
 
     def __init__(self, entries: list[HostEntry]) -> None:
         self._entries = list(entries)
         self._hosts: dict[str, VehicleHost] = {}
         self._last_step: int | None = None
+        self._replies: list[Reply] | None = None
         self.wall_barrier_s: list[float] = []
         """Wall time of each step's controller calls (s)."""
 
@@ -76,12 +93,18 @@ class InprocTransport:
         if not self._hosts:
             self.launch()
 
-    def step(self, ticks: list[Tick]) -> list[Reply]:
-        """Each vehicle's reply to its tick, in the order of ``ticks``."""
+    def send(self, ticks: list[Tick]) -> None:
+        """Call each vehicle's controller with its tick."""
         self._last_step = _check_ticks(ticks, self._hosts.keys(), self._last_step)
         t0 = time.perf_counter()
-        replies = [self._hosts[t.vehicle].handle(t) for t in ticks]
+        self._replies = [self._hosts[t.vehicle].handle(t) for t in ticks]
         self.wall_barrier_s.append(time.perf_counter() - t0)
+
+    def receive(self) -> list[Reply]:
+        """The replies to the ticks of the last ``send``, in their order."""
+        if self._replies is None:
+            raise RuntimeError("receive() needs a send() first")
+        replies, self._replies = self._replies, None
         return replies
 
     def stop(self) -> None:
@@ -99,7 +122,7 @@ class InprocTransport:
         self.close()
 
 
-class ZenohTransport:
+class ZenohTransport(_Lockstep):
     """One ``python -m cosim.agent`` process per group of vehicles, in lockstep over zenoh.
 
     Agents are named ``a0``, ``a1``, ... in the order of ``groups``; ``work_dir`` receives each
@@ -124,7 +147,7 @@ class ZenohTransport:
         self.processes: dict[str, subprocess.Popen] = {}
         """Agent name -> its process (once started)."""
         self.wall_barrier_s: list[float] = []
-        """Wall time of each step from publishing the ticks to the last reply (s)."""
+        """Wall time of each step from publishing the ticks to having the last reply (s)."""
         self.dropped_replies = 0
         """Replies that were undecodable or not for the step awaited (ignored)."""
         self._events: queue.SimpleQueue[tuple[str, str]] = queue.SimpleQueue()
@@ -135,6 +158,7 @@ class ZenohTransport:
         self._alive: set[str] = set()
         self._replies: dict[str, list[Reply]] = {}
         self._step: int | None = None
+        self._sent: tuple[list[Tick], float] | None = None
         self._next_poll = 0.0
         self._stopped = self._closed = False
 
@@ -147,7 +171,7 @@ class ZenohTransport:
         else:
             listen = connect = f"tcp/127.0.0.1:{bus.free_port()}"
             mode = "peer"
-        self._session = s = bus.open_session(
+        self._session = s = zenoh.open(
             bus.zenoh_config(listen, [self._endpoint] if self._endpoint else [], mode=mode))
         run = self.run_id
         # callback subscribers live as long as the session; the token as long as its object
@@ -175,23 +199,29 @@ class ZenohTransport:
             self.launch()
         self._await(self._alive, self._start_timeout_s, "liveliness token")
 
-    def step(self, ticks: list[Tick]) -> list[Reply]:
-        """Publish each agent its ticks and wait for every agent's reply to this step.
-
-        Returns the replies in the order of ``ticks``; raises ``AgentLost`` if an agent dies
-        (noticed within about POLL_S), loses its token or does not answer within reply_timeout_s.
-        """
+    def send(self, ticks: list[Tick]) -> None:
+        """Publish each agent its ticks (returns at once; the agents answer meanwhile)."""
         if self._session is None or self._closed:
-            raise RuntimeError("step() needs a started, open transport")
+            raise RuntimeError("send() needs a started, open transport")
         self._step = _check_ticks(ticks, self._vehicles, self._step)
         by_agent: dict[str, list[Tick]] = {a: [] for a in self.agents}
         for t in ticks:
             by_agent[self._owner[t.vehicle]].append(t)
         with self._replies_lock:
             self._replies = {}
-        t0 = time.perf_counter()
+        self._sent = (ticks, time.perf_counter())
         for agent, agent_ticks in by_agent.items():
             self._publishers[agent].put(encode(agent_ticks))
+
+    def receive(self) -> list[Reply]:
+        """Wait for every agent's reply to the last ``send``; the replies in the order of its ticks.
+
+        Raises ``AgentLost`` if an agent dies (noticed within about POLL_S), loses its token or
+        does not answer within reply_timeout_s.
+        """
+        if self._sent is None:
+            raise RuntimeError("receive() needs a send() first")
+        (ticks, t0), self._sent = self._sent, None
         self._await(self._replies, self._reply_timeout_s, f"reply to step {self._step}")
         self.wall_barrier_s.append(time.perf_counter() - t0)
         by_vehicle = {r.vehicle: r for rs in self._replies.values() for r in rs}
