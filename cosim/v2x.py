@@ -38,9 +38,12 @@ class V2xLink:
     def _on_deliver(self, node: int, wsm, t_s: float) -> None:
         self._inbox[node].append(Delivery(wsm.content, t_s))
 
-    def _send_at(self, node: int, beacon: Beacon, t_s: float):
-        yield self.env.timeout(t_s - self.env.now)
-        self.net.send(node, beacon.size_bytes, generated_s=beacon.report.t_gen_s, content=beacon.report)
+    def _send_at(self, node: int, beacon: Beacon, t_s: float) -> None:
+        """Hand ``beacon`` to node ``node`` at t_s (s): a timeout with a callback, not a SimPy
+        process per beacon (which takes two more events, its start and its end)."""
+        timeout = self.env.timeout(t_s - self.env.now)
+        timeout.callbacks.append(lambda _: self.net.send(node, beacon.size_bytes, generated_s=beacon.report.t_gen_s,
+                                                          content=beacon.report))
 
     def advance(self, t_s: float, step_s: float, x_m: np.ndarray, v_mps: np.ndarray,
                 beacons: list[tuple[str, Beacon]]) -> list[list[Delivery]]:
@@ -48,7 +51,7 @@ class V2xLink:
         network to t_s + step_s, and return each vehicle's deliveries of the step."""
         self.net.set_positions(self._coords(np.asarray(x_m) + np.asarray(v_mps) * step_s / 2))
         for vid, b in beacons:
-            self.env.process(self._send_at(self.index[vid], b, t_s + b.offset_s))
+            self._send_at(self.index[vid], b, t_s + b.offset_s)
         self.env.run(until=t_s + step_s)
         inbox, self._inbox = self._inbox, [[] for _ in self.ids]
         return inbox
