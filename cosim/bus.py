@@ -7,10 +7,10 @@ machine or one router never see each other.
 
 Threads: an agent runs zenoh on one worker thread (``AGENT_RUNTIME``) and answers a tick in its
 callback on that thread (``direct``); with zenoh's defaults a tick woke three threads in an agent
-(network, callback, transmit): 40 context switches per step in 5 agents, against 6. The
-orchestrator keeps zenoh's threads (its main thread holds the GIL while it computes, and a
-single worker waiting for the GIL in a callback would hold up the ticks still to be sent) and
-takes the replies on the network threads (``direct``).
+(network, callback, transmit): 40 context switches per step in 5 agents against 6, and the
+barrier about 20 % shorter (8 paired runs of ``bench/barrier.py``). The orchestrator keeps zenoh's
+defaults: its main thread holds the GIL while it computes, and neither one worker thread nor
+replies taken on the network threads made its barrier shorter in the same pairs.
 """
 from __future__ import annotations
 
