@@ -11,6 +11,7 @@ liveliness token goes away (or is not there at start). It writes to stderr only.
 from __future__ import annotations
 
 import argparse
+import os
 import queue
 import sys
 import traceback
@@ -87,7 +88,7 @@ def run(run_id: str, agent_id: str, connect: list[str], hosts: list[VehicleHost]
                 traceback.print_exc()
                 events.put((_CRASH, b""))
 
-        session.declare_subscriber(bus.tick_key(run_id, agent_id), on_tick)
+        session.declare_subscriber(bus.tick_key(run_id, agent_id), bus.direct(on_tick))
         token = session.liveliness().declare_token(bus.alive_key(run_id, agent_id))  # ready
         event = events.get()
         token.undeclare()
@@ -111,6 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--mode", choices=("peer", "client"), default="peer",
                     help="zenoh mode: peer of the orchestrator, client of a router")
     args = ap.parse_args(argv)
+    os.environ.setdefault("ZENOH_RUNTIME", bus.AGENT_RUNTIME)  # before zenoh starts
     hosts = [VehicleHost(v, i, cfg) for v, i, cfg in decode_hosts(args.hosts.read_bytes())]
     try:
         return run(args.run_id, args.agent, args.connect, hosts, args.mode)

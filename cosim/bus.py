@@ -4,15 +4,26 @@ Topology: on loopback (the default) the orchestrator is a peer listening on a fr
 agent a peer connecting to it; with a zenoh router everyone is a client of the router (a 1.x router
 does not forward between peers). Every key lives under ``cosim/<run_id>/`` so that two runs on one
 machine or one router never see each other.
+
+Threads: an agent runs zenoh on one worker thread (``AGENT_RUNTIME``) and answers a tick in its
+callback on that thread (``direct``); with zenoh's defaults a tick woke three threads in an agent
+(network, callback, transmit): 40 context switches per step in 5 agents against 6, and the
+barrier about 20 % shorter (8 paired runs of ``bench/barrier.py``). The orchestrator keeps zenoh's
+defaults: its main thread holds the GIL while it computes, and neither one worker thread nor
+replies taken on the network threads made its barrier shorter in the same pairs.
 """
 from __future__ import annotations
 
 import json
 import socket
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import zenoh
 
+AGENT_RUNTIME = ("(app: (worker_threads: 1), rx: (handover: app), tx: (handover: app), "
+                 "acc: (handover: app), net: (handover: app))")
+"""zenoh's runtimes in an agent process (environment variable ZENOH_RUNTIME, read when zenoh
+first starts in a process; a value already set wins): all handed over to one worker thread."""
 CONNECT_TIMEOUT_MS = 10_000
 """How long opening a session waits for its connect endpoints before failing (ms)."""
 
@@ -41,6 +52,12 @@ def zenoh_config(listen: str | None = None, connect: Sequence[str] = (), *,
                        ("connect/exit_on_failure", True)):
         cfg.insert_json5(key, json.dumps(value))
     return cfg
+
+
+def direct(callback: Callable[[zenoh.Sample], None]) -> zenoh.handlers.Callback:
+    """``callback`` as a subscriber's handler run on zenoh's network thread, not handed over to a
+    Python thread: it must be quick and must not wait for another message."""
+    return zenoh.handlers.Callback(callback, indirect=False)
 
 
 ORCHESTRATOR = "orchestrator"
