@@ -254,8 +254,7 @@ class PhyLayer:
         self._starting = 0  # frames transmitted whose start stage has not run yet
         # busy-time accounting inside busy_window_s: TX/RX/CCA intervals (nodes, start, end), TX alone
         self.window = busy_window_s
-        self._busy_log: list[tuple] = []
-        self._tx_s = [0.0] * n
+        self._busy_log: list[tuple] = []  # (a node's own TX: its index as an int)
 
     # -- medium state seen by the MAC --------------------------------------------------------
     def _busy(self, idx, until):
@@ -415,8 +414,6 @@ class PhyLayer:
         self.tx_end[sender] = fr.end_s
         self.rx_ok[sender] = True
         self._busy_log.append((sender, now, fr.end_s))
-        w0, w1 = self.window
-        self._tx_s[sender] += max(0.0, min(fr.end_s, w1) - max(now, w0))
         if at_once:
             self._stage_start(fr)
         else:
@@ -706,8 +703,12 @@ class PhyLayer:
     def busy_ratio(self):
         """(RX + CCA busy, RX + CCA + own TX) share of the busy window per node, up to now."""
         w0, w1 = self.window[0], min(self.window[1], self.env.now)
-        busy = np.zeros(self.n)
+        busy, tx = np.zeros(self.n), np.zeros(self.n)
         log = self._busy_log
+        own = [(i, t, u) for i, t, u in log if isinstance(i, (int, np.integer))]  # TX intervals
+        if own:
+            nodes, t, u = (np.array(c) for c in zip(*own))
+            tx = np.bincount(nodes, np.maximum(0.0, np.minimum(u, w1) - np.maximum(t, w0)), minlength=self.n)
         if log:
             parts = [np.atleast_1d(i) if isinstance(i, (int, np.integer)) else i for i, _, _ in log]
             sizes = np.array([p.size for p in parts])
@@ -722,7 +723,7 @@ class PhyLayer:
             keep = end > start
             busy = union_length_per_node(nodes[keep], start[keep], end[keep], self.n)
         span = w1 - w0
-        return (busy - np.array(self._tx_s)) / span, busy / span
+        return (busy - tx) / span, busy / span
 
 
 def union_length_per_node(nodes, start, end, n):

@@ -59,7 +59,7 @@ class Trace:
         self.kinds = None if kinds is None else frozenset(Kind(k) for k in kinds)
         self._wanted = [self.kinds is None or k in self.kinds for k in Kind]  # by kind value (no Enum hash)
         # scalar rows (with the number of batches recorded before them, for the recording order)
-        # and batches of rows (dicts of columns) are kept apart and merged by ``columns``
+        # and batches of rows (tuples of columns, scalars broadcast) are kept apart and merged by ``columns``
         self._batches: list[dict] = []
         self._rows: list[tuple] = []
 
@@ -81,15 +81,14 @@ class Trace:
         node = np.asarray(node)
         if node.size == 0:
             return
-        self._batches.append(dict(kind=kind, time_s=time_s, node=node, source=source, serial=serial,
-                                  rx_power_dbm=rx_power_dbm, sinr_db=sinr_db, delay_s=delay_s, reason=reason,
-                                  sender=sender, hops=hops))
+        self._batches.append((kind, time_s, node, source, serial, rx_power_dbm, sinr_db, delay_s, reason,
+                              sender, hops))  # (in COLUMNS order)
 
     def columns(self) -> dict[str, np.ndarray]:
         """All recorded events as numpy columns, ordered by time, then by recording order."""
         rows, parts = self._rows, self._batches
         m = len(rows)
-        sizes = [np.size(p["node"]) for p in parts]
+        sizes = [np.size(p[2]) for p in parts]  # (node)
         bounds = m + np.r_[0, np.cumsum(sizes, dtype=np.int64)]
         by_col = list(zip(*rows)) if rows else None
         out = {}
@@ -98,7 +97,7 @@ class Trace:
             if m:
                 col[:m] = np.asarray(by_col[i])
             for p, lo, hi in zip(parts, bounds[:-1], bounds[1:]):
-                col[lo:hi] = p[c]
+                col[lo:hi] = p[i]
             out[c] = col
         # recording order: a row recorded after k batches comes after batch k-1 and before batch k
         seq = np.empty(int(bounds[-1]), dtype=np.int64)
