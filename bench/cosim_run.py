@@ -6,10 +6,14 @@ Rows: the paper scenario (5 vehicles, 150 s, step 0.1 s) over zenoh with one age
 vehicle (process start included) and in-process; 200 vehicles with 10 Hz beacons in-process.
 Also the per-step barrier time of the zenoh transport and the share of the loop spent in the
 network model.
+
+The packages' bytecode is compiled first (as a pip install does), so that agent processes do not
+compile the sources at every start where PYTHONDONTWRITEBYTECODE is set.
 """
 from __future__ import annotations
 
 import argparse
+import compileall
 import statistics
 import tempfile
 import time
@@ -43,8 +47,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeat", type=int, default=1)
     args = ap.parse_args(argv)
-    print("| case | simulated s | wall s (median) | x real time | network model share |")
-    print("|---|---|---|---|---|")
+    root = Path(__file__).resolve().parents[1]
+    for package in ("cosim", "vehicles", "netmodel"):
+        compileall.compile_dir(root / package, quiet=1)
+    print("| case | simulated s | wall s (median) | x real time | wall s (best) | x real time (best) "
+          "| network model share |")
+    print("|---|---|---|---|---|---|---|")
     for label, name, overrides in CASES:
         walls, shares = [], []
         for _ in range(args.repeat):
@@ -62,9 +70,9 @@ def main(argv=None) -> int:
             assert summary["status"] == "ok", summary["error"]
             walls.append(wall)
             shares.append(sum(net_times) / wall)
-        w = statistics.median(walls)
-        print(f"| {label} | {s.run.duration_s:g} | {w:.2f} | {s.run.duration_s / w:.1f} | "
-              f"{100 * statistics.median(shares):.0f} % |")
+        w, best = statistics.median(walls), min(walls)
+        print(f"| {label} | {s.run.duration_s:g} | {w:.2f} | {s.run.duration_s / w:.1f} | {best:.2f} | "
+              f"{s.run.duration_s / best:.1f} | {100 * statistics.median(shares):.0f} % |")
     return 0
 
 
