@@ -27,14 +27,16 @@ def ensure_built() -> Path:
 
 
 def time_load_run(n: int, spacing_m: float = 10.0, topology: str = "lanes4", loss: str = "logdistance",
-                  phy: str = "default") -> dict:
-    """Run one experiment-C load run with N nodes (``loss``, ``phy``: the harness's ``--loss`` and
-    ``--phy``); return the harness's perf_runs.csv row."""
+                  phy: str = "default", error_model: str = "nist") -> dict:
+    """Run one experiment-C load run with N nodes (``loss``, ``phy``, ``error_model``: the harness's
+    ``--loss``, ``--phy`` and ``--errorModel``; NIST, as netmodel, not the harness's default table
+    model, which decides receptions where preamble detection does not); return the harness's
+    perf_runs.csv row."""
     binary = ensure_built()
     with tempfile.TemporaryDirectory() as out:
         subprocess.run([binary, "--mode=load", f"--topology={topology}", f"--spacing={spacing_m:g}",
-                        f"--n={n}", f"--loss={loss}", f"--phy={phy}", "--lite=1", "--runs=1", "--tag=bench",
-                        f"--outDir={out}"],
+                        f"--n={n}", f"--loss={loss}", f"--phy={phy}", f"--errorModel={error_model}", "--lite=1",
+                        "--runs=1", "--tag=bench", f"--outDir={out}"],
                        check=True, stdout=subprocess.DEVNULL)
         with open(Path(out) / "perf_runs.csv", newline="") as f:
             return next(csv.DictReader(f))
