@@ -139,7 +139,8 @@ class Station:
             return
         had_frames = bool(ac.queue)
         ac.queue.append(Pending(wsm, psdu_bytes, env.now))
-        trace.event(Kind.ENQUEUED, env.now, self.node, wsm.source, wsm.serial)
+        if self.mac.trace_enqueued:
+            trace.event(Kind.ENQUEUED, env.now, self.node, wsm.source, wsm.serial)
         if ac.requested or ac.granted:
             return
         grant = self._grant_start()
@@ -256,6 +257,7 @@ class Mac:
 
     def __init__(self, env, n, mac_config, profile, phy, trace, uniform, transmit, deliver):
         self.env, self.phy, self.trace, self.uniform = env, phy, trace, uniform
+        self.trace_enqueued = trace.wants(Kind.ENQUEUED)
         self.edca = EDCA[profile]
         self.capacity = mac_config.queue_capacity
         self.max_delay_s = mac_config.queue_max_delay_s

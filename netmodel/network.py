@@ -36,6 +36,7 @@ class Network:
         self.env, self.config = env, config
         self.rng = rng if rng is not None else np.random.default_rng(seed)
         self.trace = trace if trace is not None else Trace()
+        self._trace_generated = self.trace.wants(Kind.GENERATED)
         radio = config.radio
         self.rate = airtime.rate(radio.data_rate_mbps)
         path_loss = path_loss_from_config(config.propagation, radio.frequency_hz)
@@ -77,7 +78,8 @@ class Network:
                   payload_bytes=payload_bytes, psid=psid, channel=radio.channel,
                   data_rate_mbps=radio.data_rate_mbps, tx_power_dbm=radio.tx_power_dbm, hop_count=hop_count,
                   message_class=message_class, content=content)
-        self.trace.event(Kind.GENERATED, self.env.now, node, node, wsm.serial)
+        if self._trace_generated:
+            self.trace.event(Kind.GENERATED, self.env.now, node, node, wsm.serial)
         self.messaging.originated(node, wsm)
         self.enqueue(node, wsm, access_category)
         return wsm
@@ -96,8 +98,9 @@ class Network:
         if weak_idx.size:
             self.trace.events(Kind.RX_FAILED, now, weak_idx, wsm.source, wsm.serial, weak_dbm,
                               reason=Reason.BELOW_SENSITIVITY, sender=node, hops=wsm.hop_count + 1)
-        self.phy.transmit(node, wsm, self.rate, pending.psdu_bytes, (idx, rx_dbm), self.channel.positions_m[node],
-                          at_once)
+        pos = self.channel.positions_m
+        self.phy.transmit(node, wsm, self.rate, pending.psdu_bytes, (idx, rx_dbm),
+                          (pos.item(node, 0), pos.item(node, 1)), at_once)
 
     def busy_ratio(self):
         """Per-node (RX + CCA busy, including own TX) shares of the busy window, up to now."""

@@ -407,7 +407,7 @@ class PhyLayer:
         else:
             lk, lone = Links(rx_idx, rx_dbm, self.n), None
         fr = Frame(self._next_id, sender, now, now + duration, rate, wsm, rx_idx, rx_dbm, lk.rx_mw,
-                   lk.mw_at.copy() if self.ideal else lk.mw_at, float(position_m[0]), float(position_m[1]), lk, lone)
+                   lk.mw_at.copy() if self.ideal else lk.mw_at, position_m[0], position_m[1], lk, lone)
         self._next_id += 1
         self._abort_at_sender(sender)
         self.mac.stations[sender].update_backoff()
@@ -472,7 +472,7 @@ class PhyLayer:
         active = self.active
         active[fr.id] = fr
         x, y, near2 = fr.x_m, fr.y_m, self._near2
-        fr.peers = [g for g in active.values() if (g.x_m - x) ** 2 + (g.y_m - y) ** 2 <= near2]
+        fr.peers = [g for g in active.values() if (g.x_m - x) * (g.x_m - x) + (g.y_m - y) * (g.y_m - y) <= near2]
         for g in fr.peers[:-1]:  # (fr itself is the last one)
             g.peers.append(fr)
             if g.sig_u is not None and not g.revise and now < g.start_s + HEADER_S:
