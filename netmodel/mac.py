@@ -95,6 +95,11 @@ class Station:
         phy, n, now = self.phy, self.node, self.env.now
         return phy.rx_end.item(n) > now or phy.tx_end.item(n) > now or phy.cca_end.item(n) > now
 
+    @staticmethod
+    def _backoff_end(ac, grant):
+        """When the backoff of ``ac`` ends (s), the medium being idle from ``grant`` on."""
+        return max(ac.backoff_start, grant + ac.aifsn * SLOT_S) + ac.slots * SLOT_S
+
     def update_backoff(self, grant=None):
         """Count down the idle slots elapsed so far (ns-3 ``UpdateBackoff``; an AC without
         slots left keeps its backoff start, which only matters through max() with later grants)."""
@@ -139,8 +144,7 @@ class Station:
             return
         had_frames = bool(ac.queue)
         ac.queue.append(Pending(wsm, psdu_bytes, env.now))
-        if self.mac.trace_enqueued:
-            trace.event(Kind.ENQUEUED, env.now, self.node, wsm.source, wsm.serial)
+        trace.event(Kind.ENQUEUED, env.now, self.node, wsm.source, wsm.serial)
         if ac.requested or ac.granted:
             return
         grant = self._grant_start()
@@ -177,7 +181,7 @@ class Station:
         due = now + _EPS
         ready = None
         for ac in self._acs:
-            if ac.requested and max(ac.backoff_start, grant + ac.aifsn * SLOT_S) + ac.slots * SLOT_S <= due:
+            if ac.requested and self._backoff_end(ac, grant) <= due:
                 if ready is None:
                     ready = [ac]
                 else:
@@ -221,7 +225,7 @@ class Station:
             if ac.requested:
                 if grant is None:
                     grant = self._grant_start()
-                end = max(ac.backoff_start, grant + ac.aifsn * SLOT_S) + ac.slots * SLOT_S
+                end = self._backoff_end(ac, grant)
                 if end > now + _EPS and (when is None or end < when):
                     when = end
         if when is None:
@@ -257,7 +261,6 @@ class Mac:
 
     def __init__(self, env, n, mac_config, profile, phy, trace, uniform, transmit, deliver):
         self.env, self.phy, self.trace, self.uniform = env, phy, trace, uniform
-        self.trace_enqueued = trace.wants(Kind.ENQUEUED)
         self.edca = EDCA[profile]
         self.capacity = mac_config.queue_capacity
         self.max_delay_s = mac_config.queue_max_delay_s

@@ -36,7 +36,6 @@ class Network:
         self.env, self.config = env, config
         self.rng = rng if rng is not None else np.random.default_rng(seed)
         self.trace = trace if trace is not None else Trace()
-        self._trace_generated = self.trace.wants(Kind.GENERATED)
         radio = config.radio
         self.rate = airtime.rate(radio.data_rate_mbps)
         path_loss = path_loss_from_config(config.propagation, radio.frequency_hz)
@@ -78,8 +77,7 @@ class Network:
                   payload_bytes=payload_bytes, psid=psid, channel=radio.channel,
                   data_rate_mbps=radio.data_rate_mbps, tx_power_dbm=radio.tx_power_dbm, hop_count=hop_count,
                   message_class=message_class, content=content)
-        if self._trace_generated:
-            self.trace.event(Kind.GENERATED, self.env.now, node, node, wsm.serial)
+        self.trace.event(Kind.GENERATED, self.env.now, node, node, wsm.serial)
         self.messaging.originated(node, wsm)
         self.enqueue(node, wsm, access_category)
         return wsm
