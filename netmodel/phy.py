@@ -38,7 +38,7 @@ from . import airtime
 from .airtime import HEADER_S, PREAMBLE_S, SIGNAL_RATE
 from .error_models import error_model_from_config
 from .noise import dbm_to_mw, thermal_noise_dbm
-from .trace import Kind, Reason, Trace
+from .trace import Kind, Reason, Trace, sinr_db
 from .uniform import UniformStream
 
 try:  # SimPy's event priorities (an initialised process runs before timeouts at the same time)
@@ -69,10 +69,13 @@ def _bits(span_s: float, bits_per_s: float) -> float:
 
 
 def call_at(env, delay: float, fn, priority=NORMAL) -> None:
-    """Run ``fn(event)`` after ``delay`` s (``env.schedule`` of a :class:`Call`)."""
+    """Run ``fn(event)`` after ``delay`` s (``env.schedule`` of a :class:`Call`).
+
+    The delay is taken as a Python float: a numpy scalar would make the clock (and every time
+    computed from it) a numpy scalar, whose arithmetic is several times slower, for the same values."""
     if delay < 0:
         raise ValueError(f"Negative delay {delay}")
-    env.schedule(Call(fn), priority, delay)
+    env.schedule(Call(fn), priority, float(delay))
 
 
 @dataclass(frozen=True)
@@ -160,7 +163,7 @@ class Links:
             pos = ok.nonzero()[0]
             loud = self.rx_idx[~ok & (mw >= p.cca_mw)]
             busy = np.concatenate([loud, self.rx_idx[pos]])
-            self._alone = ((self.rx_idx[pos], pos), (~ok).nonzero()[0], busy, loud.size, 10 * np.log10(snr))
+            self._alone = ((self.rx_idx[pos], pos), (~ok).nonzero()[0], busy, loud.size, sinr_db(mw, mw, p.noise_mw))
         return self._alone
 
 
@@ -370,18 +373,18 @@ class PhyLayer:
             per_bit = fr.lone[rate.mbps] = em.log_success(fr.rx_mw / noise, 1.0, rate)
         return per_bit[pos]
 
-    def _sinr_db(self, fr: Frame, sel, nodes):
+    def _sinr(self, fr: Frame, sel, nodes) -> tuple:
         """SINR of ``fr`` at its receivers ``nodes`` (``sel``: mask or positions in ``fr.rx_idx``)
-        now (frame still counted in total_mw), dB."""
+        now (frame still counted in total_mw), as powers for the trace (signal, total, noise; mW)."""
         own = np.abs(fr.mw_at[nodes]) if self.ideal else fr.rx_mw[sel]
-        return 10 * np.log10(own / (self.p.noise_mw + np.maximum(self.total_mw[nodes] - own, 0.0)))
+        return own, self.total_mw[nodes], self.p.noise_mw
 
     def _drop(self, fr: Frame, sel, reason: Reason):
         """Trace rx_failed for the receivers ``sel`` (bool mask or positions in fr.rx_idx)."""
         if self._trace_failed:
             nodes = fr.rx_idx[sel]
             self.trace.events(Kind.RX_FAILED, self.env.now, nodes, fr.wsm.source, fr.wsm.serial,
-                              fr.rx_dbm[sel], self._sinr_db(fr, sel, nodes), reason=reason,
+                              fr.rx_dbm[sel], self._sinr(fr, sel, nodes), reason=reason,
                               sender=fr.sender, hops=fr.wsm.hop_count + 1)
 
     # -- a frame on the air --------------------------------------------------------------------
@@ -696,7 +699,7 @@ class PhyLayer:
         if self._trace_ok:
             self.trace.events(Kind.RX_OK, self.env.now, nodes, fr.wsm.source, fr.wsm.serial, fr.rx_dbm[pos],
                               fr.links.alone(self.p)[4][pos] if len(fr.peers) == 1 and not self.ideal
-                              else self._sinr_db(fr, pos, nodes), self.env.now - fr.wsm.generated_s,
+                              else self._sinr(fr, pos, nodes), self.env.now - fr.wsm.generated_s,
                               sender=fr.sender, hops=fr.wsm.hop_count + 1)
         self.mac.received(nodes, fr)
 

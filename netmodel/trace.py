@@ -46,10 +46,16 @@ class Reason(IntEnum):
     EXPIRED = 9
 
 
+def sinr_db(signal_mw, total_mw, noise_mw):
+    """SINR (dB) of a signal of ``signal_mw`` among ``total_mw`` on the air (the signal included)."""
+    return 10 * np.log10(signal_mw / (noise_mw + np.maximum(total_mw - signal_mw, 0.0)))
+
+
 _FLOAT = ("time_s", "rx_power_dbm", "sinr_db", "delay_s")
 _INT = ("kind", "node", "source", "serial", "reason", "sender", "hops")
 COLUMNS = ("kind", "time_s", "node", "source", "serial", "rx_power_dbm", "sinr_db", "delay_s", "reason",
            "sender", "hops")
+_SINR = COLUMNS.index("sinr_db")
 
 
 class Trace:
@@ -69,19 +75,21 @@ class Trace:
     def event(self, kind, time_s, node, source=-1, serial=-1, rx_power_dbm=np.nan, sinr_db=np.nan,
               delay_s=np.nan, reason=Reason.NONE, sender=-1, hops=-1):
         """Record one event (scalars)."""
-        if self._wanted[kind]:
-            self._rows.append((kind, time_s, node, source, serial, rx_power_dbm, sinr_db, delay_s, reason,
+        if self._wanted[kind]:  # (kind and reason as plain ints: tuples of them leave the GC's watch)
+            self._rows.append((int(kind), time_s, node, source, serial, rx_power_dbm, sinr_db, delay_s, int(reason),
                                sender, hops, len(self._batches)))
 
     def events(self, kind, time_s, node, source, serial, rx_power_dbm=np.nan, sinr_db=np.nan,
                delay_s=np.nan, reason=Reason.NONE, sender=-1, hops=-1):
-        """Record one event per element of ``node`` (arrays; scalars are broadcast)."""
+        """Record one event per element of ``node`` (arrays; scalars are broadcast). ``sinr_db`` may
+        be given as powers, a tuple (signal mW, total mW on the air, noise mW) for :func:`sinr_db`,
+        converted for all batches at once when the columns are built."""
         if not self._wanted[kind]:
             return
         node = np.asarray(node)
         if node.size == 0:
             return
-        self._batches.append((kind, time_s, node, source, serial, rx_power_dbm, sinr_db, delay_s, reason,
+        self._batches.append((int(kind), time_s, node, source, serial, rx_power_dbm, sinr_db, delay_s, int(reason),
                               sender, hops))  # (in COLUMNS order)
 
     def columns(self) -> dict[str, np.ndarray]:
@@ -97,8 +105,10 @@ class Trace:
             if m:
                 col[:m] = np.asarray(by_col[i])
             for p, lo, hi in zip(parts, bounds[:-1], bounds[1:]):
-                col[lo:hi] = p[i]
+                if i != _SINR or not isinstance(p[i], tuple):
+                    col[lo:hi] = p[i]
             out[c] = col
+        self._sinr_from_mw(out["sinr_db"], parts, bounds)
         # recording order: a row recorded after k batches comes after batch k-1 and before batch k
         seq = np.empty(int(bounds[-1]), dtype=np.int64)
         if m:
@@ -106,6 +116,18 @@ class Trace:
         seq[m:] = 2 * np.repeat(np.arange(len(parts), dtype=np.int64), sizes) + 1
         order = np.lexsort((np.arange(seq.size), seq, out["time_s"]))
         return {c: v[order] for c, v in out.items()}
+
+    @staticmethod
+    def _sinr_from_mw(col, parts, bounds):
+        """Fill the rows of the batches whose SINR is given as powers (in one pass)."""
+        given = [(p[_SINR], lo, hi) for p, lo, hi in zip(parts, bounds[:-1], bounds[1:])
+                 if isinstance(p[_SINR], tuple)]
+        if not given:
+            return
+        sizes = [hi - lo for _, lo, hi in given]
+        rows = np.concatenate([np.arange(lo, hi) for _, lo, hi in given])
+        signal, total, noise = zip(*(s for s, _, _ in given))
+        col[rows] = sinr_db(np.concatenate(signal), np.concatenate(total), np.repeat(noise, sizes))
 
     def drain(self) -> dict[str, np.ndarray]:
         """The events recorded since the last drain, as :meth:`columns`; they are forgotten here

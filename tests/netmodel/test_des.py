@@ -7,6 +7,7 @@ import simpy
 from netmodel.config import NetworkConfig
 from netmodel.mac import AC_ORDER, SLOT_S
 from netmodel.network import Network
+from netmodel.phy import call_at
 from netmodel.trace import Kind, Reason, Trace
 from netmodel.wsmp import Wsm
 
@@ -104,6 +105,9 @@ def test_frame_starting_in_the_signal_field_of_another(x2, received):
     if received:
         assert list(zip(ok["node"], ok["source"])) == [(1, 0)]
         assert net.phy.rx_end[1] == pytest.approx(t_a + PPDU_S)
+        interferer_mw = 10 ** ((20 - 46.6777 - 30 * np.log10(x2 - x1)) / 10)  # node 2, still on the air
+        assert ok["sinr_db"][0] == pytest.approx(
+            ok["rx_power_dbm"][0] - 10 * np.log10(10 ** (-96.975 / 10) + interferer_mw), abs=0.01)
     else:
         assert reasons[(1, 0)] == Reason.HEADER_ERROR
         assert failed["time_s"][(failed["node"] == 1) & (failed["source"] == 0)][0] == pytest.approx(t_a + 40e-6)
@@ -129,6 +133,14 @@ def test_starting_to_transmit_in_the_signal_field_aborts_the_reception():
     assert (Reason.ABORTED_BY_TX, 1, 0) in set(zip(failed["reason"], failed["node"], failed["source"]))
     assert 1 not in rows(net, Kind.RX_OK)["node"]
     assert net.phy.rx_end[1] == 0.0  # its medium is not busy with the frame it dropped
+
+
+def test_the_clock_stays_a_python_float_with_numpy_delays():
+    env, net = network([0, 50])
+    clock = []
+    call_at(env, np.float64(0.01), lambda _ev: clock.append(type(env.now)))
+    env.run(until=0.02)
+    assert clock == [float]
 
 
 def test_below_sensitivity_frames_are_not_even_interference():
