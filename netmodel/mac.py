@@ -87,7 +87,7 @@ class Station:
     def _grant_start(self):
         phy, n = self.phy, self.node
         rx = phy.rx_end.item(n)
-        if not phy.rx_ok.item(n) and rx <= self.env.now:
+        if rx == phy.rx_failed_end.item(n) and rx <= self.env.now:  # the last reception failed
             rx += EIFS_NO_DIFS_S
         return max(rx, phy.cca_end.item(n), phy.tx_end.item(n)) + SIFS_S
 

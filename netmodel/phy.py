@@ -184,7 +184,7 @@ class Frame:
     The SIGNAL field is judged at the end of the detection window with the frames on the air
     then (its uniforms drawn there): ``failing`` are the locked receivers that fail it (they stay
     locked to its end), ``locked`` the others, whose reception state is set at once (``before``:
-    their earlier rx_end and rx_ok; ``busy_i``: their entry in the busy log). A frame that starts
+    their earlier rx_end; ``busy_i``: their entry in the busy log). A frame that starts
     during the SIGNAL field can only lower its success probability: it sets ``revise``, and the
     outcome of ``locked`` is judged again at the SIGNAL end with the same uniforms ``sig_u``."""
 
@@ -209,7 +209,7 @@ class Frame:
     unlocked: bool = False
     failing: tuple | None = None
     sig_u: np.ndarray | None = None
-    before: tuple | None = None
+    before: np.ndarray | None = None
     busy_i: int = -1
     revise: bool = False
     callbacks: list | None = None
@@ -247,7 +247,7 @@ class PhyLayer:
         i = lambda v: np.full(n, v, dtype=np.int64)  # noqa: E731
         # MAC view of the medium (ns-3 ChannelAccessManager m_lastTxEnd, m_lastRx, m_lastBusyEnd)
         self.tx_end, self.rx_end, self.cca_end = f(0.0), f(0.0), f(0.0)
-        self.rx_ok = np.ones(n, bool)
+        self.rx_failed_end = f(-1.0)  # end of the last failed reception (EIFS while it is rx_end)
         # received power of all frames on the air (mW)
         self.total_mw = f(0.0)
         # preamble-detection window: frame and its power (0 mW without a window)
@@ -415,7 +415,8 @@ class PhyLayer:
         self._abort_at_sender(sender)
         self.mac.stations[sender].update_backoff()
         self.tx_end[sender] = fr.end_s
-        self.rx_ok[sender] = True
+        if self.rx_failed_end.item(sender) >= 0.0:  # (its own TX ends the EIFS)
+            self.rx_failed_end[sender] = -1.0
         self._busy_log.append((sender, now, fr.end_s))
         if at_once:
             self._stage_start(fr)
@@ -590,9 +591,8 @@ class PhyLayer:
             k, pos, u = k[ok], pos[ok], u[ok]
             fr.locked = k, pos
         if k.size:
-            fr.sig_u, fr.before = u, (self.rx_end[k], self.rx_ok[k])
+            fr.sig_u, fr.before = u, self.rx_end[k]
             self.rx_end[k] = fr.end_s
-            self.rx_ok[k] = True
             fr.busy_i = len(self._busy_log)
             self._busy(k, fr.end_s)
 
@@ -629,7 +629,7 @@ class PhyLayer:
         before it comes back, their busy time ends now."""
         k = fr.locked[0]
         nodes = k[sel]
-        self.rx_end[nodes], self.rx_ok[nodes] = fr.before[0][sel], fr.before[1][sel]
+        self.rx_end[nodes] = fr.before[sel]
         _, t0, until = self._busy_log[fr.busy_i]
         self._busy_log.append((nodes, t0, self.env.now))
         self._keep_receiving(fr, ~sel)
@@ -641,7 +641,7 @@ class PhyLayer:
         k, pos = fr.locked
         fr.locked = k[keep], pos[keep]
         fr.sig_u = fr.sig_u[keep]
-        fr.before = fr.before[0][keep], fr.before[1][keep]
+        fr.before = fr.before[keep]
 
     def _end(self, fr: Frame):
         del self.active[fr.id]
@@ -652,11 +652,12 @@ class PhyLayer:
         if j.size:
             self.lock_frame[j] = -1
             ok = self.uniform.take(j.size) < self._success(fr, pos, j, fr.start_s + HEADER_S, fr.end_s, fr.rate)
-            self.rx_ok[j] = ok if self.mac.eifs else True
             n_ok = _count(ok)
             if n_ok == ok.size:
                 self._delivered(fr, pos, j)
             else:
+                if self.mac.eifs:
+                    self.rx_failed_end[j[~ok]] = fr.end_s
                 if self._trace_failed:
                     self._drop(fr, pos[~ok], Reason.PAYLOAD_ERROR)
                 if n_ok:

@@ -16,6 +16,7 @@ import numpy as np
 import simpy
 
 from .config import NetworkConfig
+from .longrun import setup_frozen
 from .network import Network
 from .phy import call_at
 from .trace import Kind, Trace
@@ -108,7 +109,8 @@ def run_load(config: NetworkConfig, n: int, spacing_m: float, duration_s: float,
         if sent[node] > 0:
             call_at(env, offsets[node], lambda _ev, node=node: beacon(node, sent[node]))
     t0 = time.perf_counter()
-    env.run(until=duration_s + drain_s)
+    with setup_frozen():
+        env.run(until=duration_s + drain_s)
     wall = time.perf_counter() - t0
     busy, busy_tx = net.busy_ratio()
     c = trace.columns()
