@@ -51,11 +51,27 @@ def sinr_db(signal_mw, total_mw, noise_mw):
     return 10 * np.log10(signal_mw / (noise_mw + np.maximum(total_mw - signal_mw, 0.0)))
 
 
+def _batch_column(values, sizes, dtype):
+    """One column of the batches (``values[b]`` for batch b of ``sizes[b]`` rows): scalars repeated
+    over their batch, arrays as they are, SINRs given as powers converted to dB."""
+    arrays = [isinstance(v, np.ndarray) and v.ndim > 0 for v in values]
+    powers = [isinstance(v, tuple) for v in values]
+    if not any(arrays) and not any(powers):
+        return np.repeat(np.array(values, dtype), sizes)
+    col = np.repeat(np.array([0 if a or t else v for v, a, t in zip(values, arrays, powers)], dtype), sizes)
+    if any(arrays):
+        col[np.repeat(arrays, sizes)] = np.concatenate([v for v, a in zip(values, arrays) if a])
+    if any(powers):
+        signal, total, noise = zip(*(v for v, t in zip(values, powers) if t))
+        col[np.repeat(powers, sizes)] = sinr_db(np.concatenate(signal), np.concatenate(total),
+                                                np.repeat(noise, sizes[np.asarray(powers)]))
+    return col
+
+
 _FLOAT = ("time_s", "rx_power_dbm", "sinr_db", "delay_s")
 _INT = ("kind", "node", "source", "serial", "reason", "sender", "hops")
 COLUMNS = ("kind", "time_s", "node", "source", "serial", "rx_power_dbm", "sinr_db", "delay_s", "reason",
            "sender", "hops")
-_SINR = COLUMNS.index("sinr_db")
 
 
 class Trace:
@@ -96,38 +112,25 @@ class Trace:
         """All recorded events as numpy columns, ordered by time, then by recording order."""
         rows, parts = self._rows, self._batches
         m = len(rows)
-        sizes = [np.size(p[2]) for p in parts]  # (node)
-        bounds = m + np.r_[0, np.cumsum(sizes, dtype=np.int64)]
+        sizes = np.array([np.size(p[2]) for p in parts], dtype=np.int64)  # (node)
+        n = m + int(sizes.sum())
         by_col = list(zip(*rows)) if rows else None
         out = {}
         for i, c in enumerate(COLUMNS):
-            col = np.empty(int(bounds[-1]), dtype=np.float64 if c in _FLOAT else np.int64)
+            dtype = np.float64 if c in _FLOAT else np.int64
+            col = np.empty(n, dtype)
             if m:
-                col[:m] = np.asarray(by_col[i])
-            for p, lo, hi in zip(parts, bounds[:-1], bounds[1:]):
-                if i != _SINR or not isinstance(p[i], tuple):
-                    col[lo:hi] = p[i]
+                col[:m] = np.asarray(by_col[i], dtype)
+            if parts:
+                col[m:] = _batch_column([p[i] for p in parts], sizes, dtype)
             out[c] = col
-        self._sinr_from_mw(out["sinr_db"], parts, bounds)
         # recording order: a row recorded after k batches comes after batch k-1 and before batch k
-        seq = np.empty(int(bounds[-1]), dtype=np.int64)
+        seq = np.empty(n, dtype=np.int64)
         if m:
             seq[:m] = 2 * np.asarray(by_col[len(COLUMNS)], dtype=np.int64)
         seq[m:] = 2 * np.repeat(np.arange(len(parts), dtype=np.int64), sizes) + 1
         order = np.lexsort((np.arange(seq.size), seq, out["time_s"]))
         return {c: v[order] for c, v in out.items()}
-
-    @staticmethod
-    def _sinr_from_mw(col, parts, bounds):
-        """Fill the rows of the batches whose SINR is given as powers (in one pass)."""
-        given = [(p[_SINR], lo, hi) for p, lo, hi in zip(parts, bounds[:-1], bounds[1:])
-                 if isinstance(p[_SINR], tuple)]
-        if not given:
-            return
-        sizes = [hi - lo for _, lo, hi in given]
-        rows = np.concatenate([np.arange(lo, hi) for _, lo, hi in given])
-        signal, total, noise = zip(*(s for s, _, _ in given))
-        col[rows] = sinr_db(np.concatenate(signal), np.concatenate(total), np.repeat(noise, sizes))
 
     def drain(self) -> dict[str, np.ndarray]:
         """The events recorded since the last drain, as :meth:`columns`; they are forgotten here
