@@ -38,7 +38,7 @@ from . import airtime
 from .airtime import HEADER_S, PREAMBLE_S, SIGNAL_RATE
 from .error_models import error_model_from_config
 from .noise import dbm_to_mw, thermal_noise_dbm
-from .trace import Kind, Reason, Trace, sinr_db
+from .trace import Kind, Reason, Trace
 from .uniform import UniformStream
 
 try:  # SimPy's event priorities (an initialised process runs before timeouts at the same time)
@@ -155,7 +155,7 @@ class Links:
         and its SINR at each receiver (dB)."""
         if self._alone is None:
             mw = self.rx_mw
-            snr = mw / (p.noise_mw + np.maximum(mw - mw, 0.0))  # the general expressions, total = own power
+            snr = mw / p.noise_mw  # (the general expression with total = own power, to the bit)
             if p.preamble_detection:
                 ok = (snr >= p.preamble_snr) & (self.rx_dbm >= p.preamble_rssi_dbm)
             else:
@@ -163,7 +163,7 @@ class Links:
             pos = ok.nonzero()[0]
             loud = self.rx_idx[~ok & (mw >= p.cca_mw)]
             busy = np.concatenate([loud, self.rx_idx[pos]])
-            self._alone = ((self.rx_idx[pos], pos), (~ok).nonzero()[0], busy, loud.size, sinr_db(mw, mw, p.noise_mw))
+            self._alone = ((self.rx_idx[pos], pos), (~ok).nonzero()[0], busy, loud.size, 10 * np.log10(snr))
         return self._alone
 
 
