@@ -30,7 +30,6 @@ forwards only messages whose source is ahead (larger x) of the relay.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 
 import numpy as np
 
@@ -138,7 +137,7 @@ class Messaging:
     # -- forwarding --------------------------------------------------------------------------
     def _distance_m(self, a: int, b: int) -> float:
         pos = self.net.channel.positions_m
-        return math.dist(pos[a].tolist(), pos[b].tolist())
+        return math.hypot(pos.item(a, 0) - pos.item(b, 0), pos.item(a, 1) - pos.item(b, 1))
 
     def _schedule_forward(self, node, wsm, sender) -> None:
         r = self.relay
@@ -171,6 +170,6 @@ class Messaging:
         node = key[0]
         if self.env.now - wsm.generated_s > self.relay.dedup_window_s:
             return  # too old to be of use; receivers would drop it as stale
-        copy = replace(wsm, hop_count=wsm.hop_count + 1)
+        copy = wsm.relayed()
         self._event(Kind.FORWARDED, node, copy, node, copy.hop_count)
         self.net.enqueue(node, copy)

@@ -56,9 +56,9 @@ def header_bytes(psid: int, payload_bytes: int, extensions: bool = False) -> int
 @dataclass(slots=True)
 class Wsm:
     """One WAVE Short Message; sizes in octets, time in s, power in dBm (``header_bytes``: the
-    WSMP-N and -T headers, derived). Treated as a value: a relay sends a copy
-    (``dataclasses.replace``), nothing changes a WSM in place (not frozen only because frozen
-    dataclasses cost a microsecond more to build, once per frame)."""
+    WSMP-N and -T headers, derived). Treated as a value: a relay sends a copy (``relayed``),
+    nothing changes a WSM in place (not frozen only because frozen dataclasses cost a microsecond
+    more to build, once per frame)."""
 
     source: int
     serial: int
@@ -89,6 +89,13 @@ class Wsm:
                 f"WSM of {self.payload_bytes} payload octets + {self.header_bytes} header octets = "
                 f"{total} exceeds WsmMaxLength {self.max_length_bytes}"
             )
+
+    def relayed(self) -> "Wsm":
+        """The copy a relay sends: the same message, one hop further (``dataclasses.replace``
+        without its field introspection, a few microseconds per copy)."""
+        return Wsm(self.source, self.serial, self.generated_s, self.payload_bytes, self.psid, self.channel,
+                   self.data_rate_mbps, self.tx_power_dbm, self.hop_count + 1, self.extensions,
+                   self.max_length_bytes, self.message_class, self.content)
 
     @property
     def wire_bytes(self) -> int:

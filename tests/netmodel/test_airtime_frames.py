@@ -1,5 +1,7 @@
 """Airtime, frame sizes and WSMP headers against the hand-computed tables of 80211p-reference.md."""
 
+import dataclasses
+
 import pytest
 
 from netmodel import airtime, frames, wsmp
@@ -76,6 +78,14 @@ def test_wsm_above_max_length_is_refused():
     wsmp.Wsm(source=0, serial=0, generated_s=0.0, payload_bytes=1395)  # 1395 + 5 = 1400
     with pytest.raises(wsmp.WsmTooLong, match="1401 exceeds WsmMaxLength 1400"):
         wsmp.Wsm(source=0, serial=0, generated_s=0.0, payload_bytes=1396)
+
+
+def test_a_relayed_copy_is_the_message_one_hop_further():
+    m = wsmp.Wsm(source=3, serial=7, generated_s=1.5, payload_bytes=200, psid=0x20, channel=172,
+                 data_rate_mbps=12.0, tx_power_dbm=23.0, hop_count=1, extensions=True, max_length_bytes=1000,
+                 message_class="traffic_efficiency", content={"x": 1})
+    assert m.relayed() == dataclasses.replace(m, hop_count=2)
+    assert m.relayed().content is m.content and m.hop_count == 1
 
 
 def test_serial_numbers_wrap_per_source():
