@@ -10,7 +10,11 @@ from contextlib import contextmanager
 def setup_frozen():
     """During the block, the objects alive at its start (the network's set-up, its caches, the
     caller's data) are exempt from the cyclic GC (``gc.freeze``), so that its full collections only
-    traverse what the run creates; they are handed back to the GC at the end. Not nestable."""
+    traverse what the run creates; they are handed back to the GC at the end. Inside a block that
+    froze already (or after someone else's ``gc.freeze``), nothing more is done."""
+    if gc.get_freeze_count():
+        yield
+        return
     gc.freeze()
     try:
         yield

@@ -34,3 +34,18 @@ def test_load_statistics_on_a_small_line():
     assert 0.0 < cbr["cbr_rx_cca_mean_middle_half"] < cbr["cbr_incl_own_tx_mean_middle_half"] < 0.03
     assert cbr["cbr_incl_own_tx_mean_middle_half"] - cbr["cbr_rx_cca_mean_middle_half"] == pytest.approx(
         10 * 496e-6 * (1 - 0.1) / 0.9, rel=0.02)
+
+
+def test_setup_frozen_freezes_once_and_hands_back():
+    import gc
+
+    from netmodel.longrun import setup_frozen
+
+    assert gc.get_freeze_count() == 0
+    with setup_frozen():
+        frozen = gc.get_freeze_count()
+        assert frozen > 0
+        with setup_frozen():  # nested: the outer block's freeze stays
+            assert gc.get_freeze_count() == frozen
+        assert gc.get_freeze_count() == frozen
+    assert gc.get_freeze_count() == 0
