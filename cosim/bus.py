@@ -14,8 +14,10 @@ replies taken on the network threads made its barrier shorter in the same pairs.
 """
 from __future__ import annotations
 
+import ctypes
 import json
 import socket
+import threading
 from collections.abc import Callable, Sequence
 
 import zenoh
@@ -56,8 +58,20 @@ def zenoh_config(listen: str | None = None, connect: Sequence[str] = (), *,
 
 def direct(callback: Callable[[zenoh.Sample], None]) -> zenoh.handlers.Callback:
     """``callback`` as a subscriber's handler run on zenoh's network thread, not handed over to a
-    Python thread: it must be quick and must not wait for another message."""
-    return zenoh.handlers.Callback(callback, indirect=False)
+    Python thread: it must be quick and must not wait for another message.
+
+    The thread keeps its Python thread state from the first call on: otherwise every call makes
+    and deletes one, with a fresh 16 KiB frame stack (an mmap and an munmap per message; 34 µs
+    of CPU per tick in an agent, 5 agents on 2 cores).
+    """
+    kept = threading.local()  # per-thread attributes live in the thread state, so persist with it
+
+    def run(sample: zenoh.Sample) -> None:
+        if not hasattr(kept, "state"):
+            kept.state = ctypes.pythonapi.PyGILState_Ensure()  # never released
+        callback(sample)
+
+    return zenoh.handlers.Callback(run, indirect=False)
 
 
 ORCHESTRATOR = "orchestrator"
