@@ -26,6 +26,9 @@ AGENT_RUNTIME = ("(app: (worker_threads: 1), rx: (handover: app), tx: (handover:
                  "acc: (handover: app), net: (handover: app))")
 """zenoh's runtimes in an agent process (environment variable ZENOH_RUNTIME, read when zenoh
 first starts in a process; a value already set wins): all handed over to one worker thread."""
+AGENT_ENV = {"OPENBLAS_NUM_THREADS": "1"}
+"""Environment of the agent processes unless already set: numpy's OpenBLAS without its thread pool
+(the controllers do scalar work; starting and spinning its threads took 60 ms of CPU per agent)."""
 CONNECT_TIMEOUT_MS = 10_000
 """How long opening a session waits for its connect endpoints before failing (ms)."""
 

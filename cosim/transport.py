@@ -6,6 +6,7 @@ ticks: the agents run the same ``VehicleHost`` and MessagePack carries floats as
 """
 from __future__ import annotations
 
+import os
 import queue
 import subprocess
 import sys
@@ -182,6 +183,7 @@ class ZenohTransport(_Lockstep):
                                                    congestion_control=zenoh.CongestionControl.BLOCK)
                             for a in self.agents}
         self._work_dir.mkdir(parents=True, exist_ok=True)
+        env = {**bus.AGENT_ENV, **os.environ}
         for agent, group in self._groups.items():
             hosts = self._work_dir / f"{agent}.hosts"
             hosts.write_bytes(encode_hosts(group))
@@ -189,7 +191,7 @@ class ZenohTransport(_Lockstep):
                 self.processes[agent] = subprocess.Popen(
                     [sys.executable, "-m", "cosim.agent", "--run-id", run, "--agent", agent,
                      "--connect", connect, "--hosts", str(hosts), "--mode", mode],
-                    stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=log,
+                    stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=log, env=env,
                     start_new_session=True)  # Ctrl-C reaches the orchestrator only
 
     def start(self) -> None:
