@@ -63,8 +63,18 @@ def _strings(strings: list[str]) -> pa.Array:
 
 
 def _names(names: pa.Array, codes) -> pa.Array:
-    """``names[codes]`` as a string array; code -1 is the last name (as in numpy indexing)."""
-    return names.take(numbers_array(np.asarray(codes, dtype=np.int64) % len(names), pa.int64()))
+    """``names[codes]`` as a string array; code -1 is the last name (as in numpy indexing).
+
+    Offsets and bytes gathered with numpy: ``Array.take`` imports pyarrow.compute (30 ms).
+    """
+    codes = np.asarray(codes, dtype=np.int64) % len(names)
+    offsets = np.frombuffer(names.buffers()[1], np.int32)[names.offset:names.offset + len(names) + 1]
+    data = np.frombuffer(names.buffers()[2] or b"", np.uint8)
+    starts, lengths = offsets[codes], np.diff(offsets)[codes]
+    out_offsets = np.r_[0, np.cumsum(lengths)].astype(np.int32)
+    index = np.arange(out_offsets[-1]) + np.repeat(starts - out_offsets[:-1], lengths)
+    return pa.Array.from_buffers(pa.string(), len(codes),
+                                 [None, pa.py_buffer(out_offsets), pa.py_buffer(data[index])])
 
 
 _KIND_NAMES = _strings([k.name.lower() for k in Kind] + [HANDED_OVER])
