@@ -79,19 +79,26 @@ def _leader_to_tail(kind, source, node, delay_s, hops, n_vehicles: int) -> dict:
 
 def _columns(path: Path, columns: list[str] | None = None) -> dict[str, np.ndarray] | None:
     """A Parquet file's columns as numpy arrays, None if there is no file. A string column comes
-    as ``(codes, names)``: its values are ``names[codes]`` (read as Arrow, not as Python objects)."""
+    as ``(codes, names)``: its values are ``names[codes]`` (read as Parquet's dictionaries, not as
+    Python objects; ``dictionary_encode`` would import pyarrow.compute, 30 ms)."""
     if not path.exists():
         return None
-    table = pq.ParquetFile(path).read(columns=columns)
+    schema = pq.read_schema(path)
+    strings = [f.name for f in schema if f.type == pa.string() and (columns is None or f.name in columns)]
+    table = pq.ParquetFile(path, read_dictionary=strings).read(columns=columns)
     out = {}
     for name in table.column_names:
-        col = table[name].combine_chunks()
-        if col.type == pa.string():
-            d = col.dictionary_encode()
-            out[name] = (numbers_of(d.indices), d.dictionary.to_pylist())
-        else:
-            out[name] = numbers_of(col)
+        out[name] = (_codes(table[name].chunks) if name in strings
+                     else numbers_of(table[name].combine_chunks()))
     return out
+
+
+def _codes(chunks: list[pa.DictionaryArray]) -> tuple[np.ndarray, list[str]]:
+    """Dictionary chunks (one dictionary per row group) as ``(codes, names)`` over all of them."""
+    index: dict[str, int] = {}
+    codes = [np.array([index.setdefault(n, len(index)) for n in c.dictionary.to_pylist()],
+                      dtype=np.int64)[numbers_of(c.indices)] for c in chunks]
+    return (np.concatenate(codes) if codes else np.zeros(0, np.int64)), list(index)
 
 
 def _is(column: tuple[np.ndarray, list[str]], value: str) -> np.ndarray:
