@@ -9,8 +9,9 @@ Threads: an agent runs zenoh on one worker thread (``AGENT_RUNTIME``) and answer
 callback on that thread (``direct``); with zenoh's defaults a tick woke three threads in an agent
 (network, callback, transmit): 40 context switches per step in 5 agents against 6, and the
 barrier about 20 % shorter (8 paired runs of ``bench/barrier.py``). The orchestrator keeps zenoh's
-defaults: its main thread holds the GIL while it computes, and neither one worker thread nor
-replies taken on the network threads made its barrier shorter in the same pairs.
+threads (one worker thread did not make its barrier shorter) but takes the replies on them too:
+once those threads keep their Python thread state (``direct``), that is about 7 % off the barrier and
+less CPU than handing each reply to a Python thread (4 paired runs of 2000 steps).
 """
 from __future__ import annotations
 

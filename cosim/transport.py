@@ -177,7 +177,7 @@ class ZenohTransport(_Lockstep):
         run = self.run_id
         # callback subscribers live as long as the session; the token as long as its object
         s.liveliness().declare_subscriber(bus.alive_key(run, "*"), self._on_alive, history=True)
-        s.declare_subscriber(bus.reply_key(run, "*"), self._on_reply)
+        s.declare_subscriber(bus.reply_key(run, "*"), bus.direct(self._on_reply))
         self._token = s.liveliness().declare_token(bus.alive_key(run, bus.ORCHESTRATOR))
         self._publishers = {a: s.declare_publisher(bus.tick_key(run, a), express=True,
                                                    congestion_control=zenoh.CongestionControl.BLOCK)
