@@ -99,12 +99,26 @@ def test_killed_agent_is_named_within_2_s(tmp_path):
 def test_hung_agent_times_out(tmp_path):
     with ZenohTransport("hang", group_vehicles(entries(), 2), tmp_path, reply_timeout_s=1.0) as zt:
         drive(zt, 5)
-        os.kill(zt.processes["a2"].pid, signal.SIGSTOP)
+        stop_process(zt.processes["a2"].pid)
         t0 = time.monotonic()
         with pytest.raises(AgentLost, match="no reply to step 5") as lost:
             drive_from(zt, 5)
         assert lost.value.vehicles == ["v5"] and time.monotonic() - t0 < 2.0
     assert zt.processes["a2"].returncode == -signal.SIGKILL  # close() killed the straggler
+
+
+def stop_process(pid: int) -> None:
+    """SIGSTOP, and wait until every thread of the process is stopped (a signal is asynchronous:
+    a thread running at that moment could still answer the next tick)."""
+    os.kill(pid, signal.SIGSTOP)
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline:
+        states = [open(f"/proc/{pid}/task/{tid}/stat").read().rsplit(")", 1)[1].split()[0]
+                  for tid in os.listdir(f"/proc/{pid}/task")]
+        if all(st in "tT" for st in states):
+            return
+        time.sleep(0.001)
+    raise AssertionError(f"process {pid} did not stop")
 
 
 def drive_from(zt: ZenohTransport, k: int) -> None:
