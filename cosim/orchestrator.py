@@ -7,6 +7,7 @@ The results of step k are written while the controllers answer step k+1.
 """
 from __future__ import annotations
 
+import gc
 import signal
 import threading
 import time
@@ -56,6 +57,16 @@ def _transport(scenario: Scenario, out: Path):
                           endpoint=t.endpoint or None, reply_timeout_s=t.reply_timeout_s)
 
 
+def _freeze_heap() -> bool:
+    """Keep the objects made so far (modules, SUMO, the network) out of the cyclic garbage
+    collector's passes over the loop (three full passes of 15 ms each in the paper run); True if
+    frozen here, i.e. nothing was frozen before (the caller unfreezes at the end)."""
+    if gc.get_freeze_count():
+        return False
+    gc.freeze()
+    return True
+
+
 def _sense(scenario: Scenario, truth, i: int) -> Sense:
     gap = float(truth.gap_m[i])
     if not np.isfinite(gap) or gap > scenario.sensing.range_m:
@@ -79,6 +90,7 @@ def run(scenario: Scenario, out: Path, gui: bool = False, quiet: bool = False) -
     status, error, collisions, done = "ok", None, [], 0
     t_wall = time.perf_counter()
     sim = transport = recorder = link = pending = None
+    frozen = False
     stop = StopRequest()
 
     def record() -> None:
@@ -101,6 +113,7 @@ def run(scenario: Scenario, out: Path, gui: bool = False, quiet: bool = False) -
         recorder = Recorder(out, ids, link.trace)
         transport.start()
         progress = Progress(n_steps, not quiet)
+        frozen = _freeze_heap()
         deliveries, colliding = [[] for _ in ids], set()
         truth = sim.truth()
         for k in range(n_steps):
@@ -139,6 +152,8 @@ def run(scenario: Scenario, out: Path, gui: bool = False, quiet: bool = False) -
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+        if frozen:
+            gc.unfreeze()
         if transport is not None:
             transport.stop()  # the agents exit while the files are closed and summarised
         try:
