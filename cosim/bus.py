@@ -10,8 +10,8 @@ callback on that thread (``direct``); with zenoh's defaults a tick woke three th
 (network, callback, transmit): 40 context switches per step in 5 agents against 6, and the
 barrier about 20 % shorter (8 paired runs of ``bench/barrier.py``). The orchestrator keeps zenoh's
 threads (one worker thread did not make its barrier shorter) but takes the replies on them too:
-once those threads keep their Python thread state (``direct``), that is about 7 % off the barrier and
-less CPU than handing each reply to a Python thread (4 paired runs of 2000 steps).
+once those threads keep their Python thread state (``direct``), that is about 7 % off the
+barrier and less CPU than handing each reply to a Python thread (4 paired runs of 2000 steps).
 """
 from __future__ import annotations
 
