@@ -9,13 +9,16 @@ Threads: an agent runs zenoh on one worker thread (``AGENT_RUNTIME``) and answer
 callback on that thread (``direct``); with zenoh's defaults a tick woke three threads in an agent
 (network, callback, transmit): 40 context switches per step in 5 agents against 6, and the
 barrier about 20 % shorter (8 paired runs of ``bench/barrier.py``). The orchestrator keeps zenoh's
-defaults: its main thread holds the GIL while it computes, and neither one worker thread nor
-replies taken on the network threads made its barrier shorter in the same pairs.
+threads (one worker thread did not make its barrier shorter) but takes the replies on them too:
+once those threads keep their Python thread state (``direct``), that is about 7 % off the
+barrier and less CPU than handing each reply to a Python thread (4 paired runs of 2000 steps).
 """
 from __future__ import annotations
 
+import ctypes
 import json
 import socket
+import threading
 from collections.abc import Callable, Sequence
 
 import zenoh
@@ -24,6 +27,9 @@ AGENT_RUNTIME = ("(app: (worker_threads: 1), rx: (handover: app), tx: (handover:
                  "acc: (handover: app), net: (handover: app))")
 """zenoh's runtimes in an agent process (environment variable ZENOH_RUNTIME, read when zenoh
 first starts in a process; a value already set wins): all handed over to one worker thread."""
+AGENT_ENV = {"OPENBLAS_NUM_THREADS": "1"}
+"""Environment of the agent processes unless already set: numpy's OpenBLAS without its thread pool
+(the controllers do scalar work; starting and spinning its threads took 60 ms of CPU per agent)."""
 CONNECT_TIMEOUT_MS = 10_000
 """How long opening a session waits for its connect endpoints before failing (ms)."""
 
@@ -56,8 +62,20 @@ def zenoh_config(listen: str | None = None, connect: Sequence[str] = (), *,
 
 def direct(callback: Callable[[zenoh.Sample], None]) -> zenoh.handlers.Callback:
     """``callback`` as a subscriber's handler run on zenoh's network thread, not handed over to a
-    Python thread: it must be quick and must not wait for another message."""
-    return zenoh.handlers.Callback(callback, indirect=False)
+    Python thread: it must be quick and must not wait for another message.
+
+    The thread keeps its Python thread state from the first call on: otherwise every call makes
+    and deletes one, with a fresh 16 KiB frame stack (an mmap and an munmap per message; 34 µs
+    of CPU per tick in an agent, 5 agents on 2 cores).
+    """
+    kept = threading.local()  # per-thread attributes live in the thread state, so persist with it
+
+    def run(sample: zenoh.Sample) -> None:
+        if not hasattr(kept, "state"):
+            kept.state = ctypes.pythonapi.PyGILState_Ensure()  # never released
+        callback(sample)
+
+    return zenoh.handlers.Callback(run, indirect=False)
 
 
 ORCHESTRATOR = "orchestrator"
