@@ -7,11 +7,11 @@ The results of step k are written while the controllers answer step k+1.
 """
 from __future__ import annotations
 
-import gc
 import signal
 import threading
 import time
 import uuid
+from contextlib import ExitStack
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +24,7 @@ from cosim.scenario import Scenario, to_toml
 from cosim.sumo import SumoSim, VehicleStart, VehicleType
 from cosim.transport import AgentLost, InprocTransport, ZenohTransport, group_vehicles
 from cosim.v2x import V2xLink
+from netmodel.longrun import setup_frozen
 from netmodel.wsmp import SERIAL_MODULUS
 
 
@@ -57,16 +58,6 @@ def _transport(scenario: Scenario, out: Path):
                           endpoint=t.endpoint or None, reply_timeout_s=t.reply_timeout_s)
 
 
-def _freeze_heap() -> bool:
-    """Keep the objects made so far (modules, SUMO, the network) out of the cyclic garbage
-    collector's passes over the loop (three full passes of 15 ms each in the paper run); True if
-    frozen here, i.e. nothing was frozen before (the caller unfreezes at the end)."""
-    if gc.get_freeze_count():
-        return False
-    gc.freeze()
-    return True
-
-
 def _sense(scenario: Scenario, truth, i: int) -> Sense:
     gap = float(truth.gap_m[i])
     if not np.isfinite(gap) or gap > scenario.sensing.range_m:
@@ -90,7 +81,7 @@ def run(scenario: Scenario, out: Path, gui: bool = False, quiet: bool = False) -
     status, error, collisions, done = "ok", None, [], 0
     t_wall = time.perf_counter()
     sim = transport = recorder = link = pending = None
-    frozen = False
+    frozen = ExitStack()  # the set-up kept out of the garbage collector's passes over the loop
     stop = StopRequest()
 
     def record() -> None:
@@ -113,7 +104,7 @@ def run(scenario: Scenario, out: Path, gui: bool = False, quiet: bool = False) -
         recorder = Recorder(out, ids, link.trace)
         transport.start()
         progress = Progress(n_steps, not quiet)
-        frozen = _freeze_heap()
+        frozen.enter_context(setup_frozen())  # (three full passes of 15 ms each in the paper run)
         deliveries, colliding = [[] for _ in ids], set()
         truth = sim.truth()
         for k in range(n_steps):
@@ -152,8 +143,7 @@ def run(scenario: Scenario, out: Path, gui: bool = False, quiet: bool = False) -
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-        if frozen:
-            gc.unfreeze()
+        frozen.close()
         if transport is not None:
             transport.stop()  # the agents exit while the files are closed and summarised
         try:

@@ -38,7 +38,7 @@ from . import airtime
 from .airtime import HEADER_S, PREAMBLE_S, SIGNAL_RATE
 from .error_models import error_model_from_config
 from .noise import dbm_to_mw, thermal_noise_dbm
-from .trace import Kind, Reason, Trace
+from .trace import Kind, Reason, Trace, batch_column
 from .uniform import UniformStream
 
 try:  # SimPy's event priorities (an initialised process runs before timeouts at the same time)
@@ -257,7 +257,8 @@ class PhyLayer:
         self._starting = 0  # frames transmitted whose start stage has not run yet
         # busy-time accounting inside busy_window_s: TX/RX/CCA intervals (nodes, start, end), TX alone
         self.window = busy_window_s
-        self._busy_log: list[tuple] = []  # (a node's own TX: its index as an int)
+        self._busy_log: list[tuple] = []  # (nodes, start, end: a float or one per node)
+        self._tx_log: list[tuple] = []  # a node's own TX: (node, start, end)
 
     # -- medium state seen by the MAC --------------------------------------------------------
     def _busy(self, idx, until):
@@ -417,7 +418,7 @@ class PhyLayer:
         self.tx_end[sender] = fr.end_s
         if self.rx_failed_end.item(sender) >= 0.0:  # (its own TX ends the EIFS)
             self.rx_failed_end[sender] = -1.0
-        self._busy_log.append((sender, now, fr.end_s))
+        self._tx_log.append((sender, now, fr.end_s))
         if at_once:
             self._stage_start(fr)
         else:
@@ -707,25 +708,21 @@ class PhyLayer:
     def busy_ratio(self):
         """(RX + CCA busy, RX + CCA + own TX) share of the busy window per node, up to now."""
         w0, w1 = self.window[0], min(self.window[1], self.env.now)
-        busy, tx = np.zeros(self.n), np.zeros(self.n)
-        log = self._busy_log
-        own = [(i, t, u) for i, t, u in log if isinstance(i, (int, np.integer))]  # TX intervals
-        if own:
-            nodes, t, u = (np.array(c) for c in zip(*own))
-            tx = np.bincount(nodes, np.maximum(0.0, np.minimum(u, w1) - np.maximum(t, w0)), minlength=self.n)
-        if log:
-            parts = [np.atleast_1d(i) if isinstance(i, (int, np.integer)) else i for i, _, _ in log]
-            sizes = np.array([p.size for p in parts])
-            nodes = np.concatenate(parts)
-            start = np.repeat(np.array([t for _, t, _ in log], dtype=float), sizes)
-            scalar = np.array([isinstance(u, float) for _, _, u in log])
-            end = np.repeat(np.array([u if sc else np.nan for (_, _, u), sc in zip(log, scalar)], dtype=float),
-                            sizes)
-            if not scalar.all():
-                end[np.repeat(~scalar, sizes)] = np.concatenate([u for (_, _, u), sc in zip(log, scalar) if not sc])
-            start, end = np.maximum(start, w0), np.minimum(end, w1)
-            keep = end > start
-            busy = union_length_per_node(nodes[keep], start[keep], end[keep], self.n)
+        own = np.array(self._tx_log, dtype=float).reshape(-1, 3)  # (node, start, end) of own TX
+        tx_nodes = own[:, 0].astype(np.int64)
+        tx = np.bincount(tx_nodes, np.maximum(0.0, np.minimum(own[:, 2], w1) - np.maximum(own[:, 1], w0)),
+                         minlength=self.n)
+        nodes, start, end = [tx_nodes], [own[:, 1]], [own[:, 2]]
+        if self._busy_log:
+            parts, t0, t1 = zip(*self._busy_log)
+            sizes = np.array([p.size for p in parts], dtype=np.int64)
+            nodes.append(np.concatenate(parts))
+            start.append(np.repeat(np.array(t0, dtype=float), sizes))
+            end.append(batch_column(t1, sizes, np.float64))
+        nodes, start, end = (np.concatenate(c) for c in (nodes, start, end))
+        start, end = np.maximum(start, w0), np.minimum(end, w1)
+        keep = end > start
+        busy = union_length_per_node(nodes[keep], start[keep], end[keep], self.n)
         span = w1 - w0
         return (busy - tx) / span, busy / span
 

@@ -51,9 +51,10 @@ def sinr_db(signal_mw, total_mw, noise_mw):
     return 10 * np.log10(signal_mw / (noise_mw + np.maximum(total_mw - signal_mw, 0.0)))
 
 
-def _batch_column(values, sizes, dtype):
-    """One column of the batches (``values[b]`` for batch b of ``sizes[b]`` rows): scalars repeated
-    over their batch, arrays as they are, SINRs given as powers converted to dB."""
+def batch_column(values, sizes, dtype):
+    """One column of batches of rows (``values[b]`` for batch b of ``sizes[b]`` rows): scalars
+    repeated over their batch, arrays as they are, SINRs given as powers (a tuple for
+    :func:`sinr_db`) converted to dB."""
     arrays = [isinstance(v, np.ndarray) and v.ndim > 0 for v in values]
     powers = [isinstance(v, tuple) for v in values]
     if not any(arrays) and not any(powers):
@@ -122,7 +123,7 @@ class Trace:
             if m:
                 col[:m] = np.asarray(by_col[i], dtype)
             if parts:
-                col[m:] = _batch_column([p[i] for p in parts], sizes, dtype)
+                col[m:] = batch_column([p[i] for p in parts], sizes, dtype)
             out[c] = col
         # recording order: a row recorded after k batches comes after batch k-1 and before batch k
         seq = np.empty(n, dtype=np.int64)
