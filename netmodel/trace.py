@@ -70,7 +70,6 @@ def batch_column(values, sizes, dtype):
 
 
 _FLOAT = ("time_s", "rx_power_dbm", "sinr_db", "delay_s")
-_INT = ("kind", "node", "source", "serial", "reason", "sender", "hops")
 COLUMNS = ("kind", "time_s", "node", "source", "serial", "rx_power_dbm", "sinr_db", "delay_s", "reason",
            "sender", "hops")
 
