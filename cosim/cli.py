@@ -9,13 +9,39 @@ from dataclasses import replace
 from importlib.metadata import entry_points
 from pathlib import Path
 
-from cosim import netexp
+from cosim import netexp, provenance
 from vehicles import AutomatonParams
 
 EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 2, 1, 130
 COMMAND_PLUGINS = "cosim.commands"
 """Entry-point group of packages that add subcommands: each entry is a ``register(subparsers)``
 that adds its parsers with a ``func`` default, as ``cosim.netexp.register`` does."""
+
+
+def _default_out(name: str) -> Path:
+    """``runs/<name>-<time>`` (a new folder: ``-2``, ``-3`` ... if the second is taken)."""
+    base = Path("runs") / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    out, k = base, 1
+    while out.exists():
+        k += 1
+        out = base.with_name(f"{base.name}-{k}")
+    return out
+
+
+def _fmt(x, unit: str = "", digits: int = 1) -> str:
+    return "–" if x is None else f"{x:.{digits}f}{unit}"
+
+
+def summary_line(out: Path, s: dict) -> str:
+    """One line: status, folder, time, collisions, least gap, PDR, budget drops, first brakes."""
+    net = s.get("network") or {}
+    brakes = ", ".join(f"{k} {_fmt(x.get('first_brake_s'), ' s') if x.get('first_brake_s') is not None else 'never'}"
+                       for k, x in (s.get("vehicles") or {}).items())
+    budget = net.get("budget_dropped_share")
+    return (f"{s['status']}: {out} ({_fmt(s.get('simulated_s'))} s simulated in {_fmt(s.get('wall_time_s'))} s)"
+            f"; collisions {int(s.get('collisions') or 0)}, least gap {_fmt(s.get('min_gap_m'), ' m')}"
+            f", PDR {_fmt(net.get('pdr'), digits=3)}, dropped by budget {_fmt(None if budget is None else 100 * budget, ' %')}"
+            f"; first brake: {brakes or '–'}")
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -27,22 +53,27 @@ def _run(args: argparse.Namespace) -> int:
     scenario = sc.load(args.scenario, overrides, seed=args.seed)
     from cosim.orchestrator import run
 
-    out = args.out or Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-    summary = run(scenario, out, gui=args.gui, quiet=args.quiet)
+    out = args.out or _default_out(scenario.name)
+    summary = run(scenario, out, gui=args.gui, quiet=args.quiet, overwrite=args.overwrite)
     if summary["status"] == "ok" and not args.no_plots:
         from cosim.plots.run import plot_run
 
         plot_run(out)
+    for warning in summary.get("warnings") or []:
+        print(f"cosim: warning: {warning}", file=sys.stderr)
     if not args.quiet or summary["status"] != "ok":
-        v = summary.get("vehicles", {})
-        brakes = ", ".join(f"{k} {x['first_brake_s']}" for k, x in v.items())
-        print(f"{summary['status']}: {out}  ({summary['simulated_s']:.1f} s simulated in "
-              f"{summary['wall_time_s']:.1f} s, collisions {summary['collisions']}, "
-              f"min gap {summary['min_gap_m']} m; first brake: {brakes})")
+        print(summary_line(out, summary))
     if summary["status"] == "failed":
         print(f"cosim: run failed: {summary['error']}", file=sys.stderr)
         return EXIT_FAILED
     return EXIT_INTERRUPTED if summary["status"] == "interrupted" else 0
+
+
+def _status(args: argparse.Namespace) -> int:
+    from cosim import results
+
+    print(results.status(args.folder).line())
+    return 0
 
 
 def _scenarios(args: argparse.Namespace) -> int:
@@ -70,8 +101,20 @@ def _plot(args: argparse.Namespace) -> int:
     return 0
 
 
+class _Version(argparse.Action):
+    """``--version``: the versions are looked up (git, package metadata) only when asked."""
+
+    def __init__(self, option_strings, dest, **kwargs):
+        super().__init__(option_strings, dest, nargs=0, **kwargs)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(provenance.version_line())
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="cosim", description=__doc__)
+    parser.add_argument("--version", action=_Version, help="print the versions of cosim and its parts, then exit")
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="run a scenario (default: the paper's)")
@@ -84,7 +127,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--quiet", action="store_true", help="no progress bar or summary line")
     run.add_argument("--gui", action="store_true", help="run in sumo-gui (needs a display)")
     run.add_argument("--no-plots", action="store_true", help="skip plots/*.png (draw them later: cosim plot DIR)")
+    run.add_argument("--overwrite", action="store_true",
+                     help="replace the results already in --out (never another kind of folder)")
     run.set_defaults(func=_run)
+
+    status = sub.add_parser("status", help="the status of a results folder: running, ok, failed, interrupted, crashed")
+    status.add_argument("folder", type=Path)
+    status.set_defaults(func=_status)
 
     scen = sub.add_parser("scenarios", help="list the built-in scenarios")
     scen.set_defaults(func=_scenarios)
@@ -115,6 +164,11 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as err:  # invalid scenario or parameters: a clear message, no traceback
         print(f"cosim: error: {err}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except OSError as err:  # the machine: permissions, a full disk, limits
+        from cosim.orchestrator import os_error
+
+        print(f"cosim: error: {os_error(err)}", file=sys.stderr)
+        return EXIT_FAILED
     except KeyboardInterrupt:
         return EXIT_INTERRUPTED
 

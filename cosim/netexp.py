@@ -35,16 +35,20 @@ def load_network_config(path: Path) -> NetworkConfig:
 
 
 def parse_range(text: str) -> np.ndarray:
-    """``start:stop:step`` (stop included) or a comma-separated list, in m."""
+    """``start:stop:step`` (stop included) or a comma-separated list of finite distances >= 0, in m."""
     try:
         if ":" in text:
             start, stop, step = (float(x) for x in text.split(":"))
-            if step <= 0 or stop < start:
+            if not all(np.isfinite((start, stop, step))) or step <= 0 or stop < start or start < 0:
                 raise ValueError
             return np.arange(start, stop + step / 2, step)
-        return np.array([float(x) for x in text.split(",")])
+        out = np.array([float(x) for x in text.split(",")])
+        if not np.all(np.isfinite(out)) or np.any(out < 0):
+            raise ValueError
+        return out
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected start:stop:step or a list of distances in m, not {text!r}")
+        raise argparse.ArgumentTypeError(f"expected start:stop:step or a list of finite distances >= 0 in m, "
+                                         f"not {text!r}") from None
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:

@@ -1,14 +1,17 @@
-"""The lockstep loop of one co-simulation run (DESIGN.md, "Data flow of one step").
+"""The lockstep loop of one co-simulation run, in four phases: start, loop, stop, summarise.
 
 Step k (t_k -> t_{k+1}): read ground truth and sensing from SUMO at t_k; hand every controller
 its sensing and the V2X deliveries of the last step (a barrier: every reply or an error); give
 their beacons to the network model and run it to t_{k+1}; apply the commands in SUMO and step it.
 The results of step k are written while the controllers answer step k+1.
+
+Every resource (agents, SUMO, the network's recorder, the garbage-collector freeze) belongs to one
+``ExitStack``, closed in the reverse order of the start whatever ends the loop; the summary is
+written after that, and written as ``failed`` with the error if the clean-up itself fails.
 """
 from __future__ import annotations
 
-import signal
-import threading
+import errno
 import time
 import uuid
 from contextlib import ExitStack
@@ -16,11 +19,13 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim import summary
+from cosim import results, summary
 from cosim.messages import Report, Sense, Tick
 from cosim.progress import Progress
+from cosim.provenance import provenance, toml_header
 from cosim.recorder import Recorder, write_json
 from cosim.scenario import Scenario, to_toml
+from cosim.signals import StopRequest
 from cosim.sumo import SumoSim, VehicleStart, VehicleType
 from cosim.transport import AgentLost, InprocTransport, ZenohTransport, group_vehicles
 from cosim.v2x import V2xLink
@@ -28,26 +33,15 @@ from netmodel.longrun import setup_frozen
 from netmodel.wsmp import SERIAL_MODULUS
 
 
-class StopRequest:
-    """SIGINT/SIGTERM handler: the first asks the loop to stop after the current step (so every
-    recorded step is whole), a second one interrupts at once."""
-
-    def __init__(self) -> None:
-        self.requested = False
-
-    def __call__(self, signum, frame) -> None:
-        if self.requested:
-            raise KeyboardInterrupt
-        self.requested = True
-
-    def install(self) -> dict:
-        """Install for SIGINT and SIGTERM (main thread only); returns the previous handlers."""
-        if threading.current_thread() is not threading.main_thread():
-            return {}
-        return {sig: signal.signal(sig, self) for sig in (signal.SIGINT, signal.SIGTERM)}
+TRACE_SCHEMA = 2
+"""Version of the traces' layout and conventions (docs/traces.md; changes listed in CHANGELOG.md)."""
 
 
-def _transport(scenario: Scenario, out: Path):
+class Interrupted(Exception):
+    """The run was asked to stop (a signal); it ends as ``interrupted``."""
+
+
+def _transport(scenario: Scenario, out: Path, stop: StopRequest):
     entries = scenario.host_entries()
     t = scenario.transport
     if t.kind == "inproc":
@@ -55,7 +49,8 @@ def _transport(scenario: Scenario, out: Path):
     per = t.agents_per_process or (1 if len(entries) <= 20 else -(-len(entries) // 8))
     run_id = f"{scenario.name}-{uuid.uuid4().hex[:10]}"
     return ZenohTransport(run_id, group_vehicles(entries, per), out / "agents",
-                          endpoint=t.endpoint or None, reply_timeout_s=t.reply_timeout_s)
+                          endpoint=t.endpoint or None, reply_timeout_s=t.reply_timeout_s,
+                          aborted=lambda: stop.abort)
 
 
 def _sense(scenario: Scenario, truth, i: int) -> Sense:
@@ -65,102 +60,190 @@ def _sense(scenario: Scenario, truth, i: int) -> Sense:
     return Sense(truth.t_s, float(truth.x_m[i]), float(truth.v_mps[i]), gap, float(truth.rel_speed_mps[i]))
 
 
-def run(scenario: Scenario, out: Path, gui: bool = False, quiet: bool = False) -> dict:
-    """Run ``scenario`` into the folder ``out``; returns the summary (also in summary.json).
+class Run:
+    """One run of ``scenario`` into the folder ``out`` (which must not hold another run)."""
 
-    The summary's ``status`` is ``ok``, ``failed`` (with ``error``) or ``interrupted``.
-    """
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "config.toml").write_text(to_toml(scenario.table))
-    ids = [v.id for v in scenario.vehicles]
-    base = {"scenario": scenario.name, "transport": scenario.transport.kind, "seed": scenario.run.seed,
-            "step_s": scenario.run.step_s, "duration_s": scenario.run.duration_s}
-    write_json(out / "summary.json", {**base, "status": "running"})
-    p, run_cfg = scenario.automaton, scenario.run
-    n_steps = int(round(run_cfg.duration_s / run_cfg.step_s))
-    status, error, collisions, done = "ok", None, [], 0
-    t_wall = time.perf_counter()
-    sim = transport = recorder = link = pending = None
-    frozen = ExitStack()  # the set-up kept out of the garbage collector's passes over the loop
-    stop = StopRequest()
+    def __init__(self, scenario: Scenario, out: Path, gui: bool = False, quiet: bool = False,
+                 overwrite: bool = False) -> None:
+        self.scenario, self.out, self.gui, self.quiet = scenario, Path(out), gui, quiet
+        self.overwrite = overwrite
+        self.provenance = provenance()
+        self.ids = [v.id for v in scenario.vehicles]
+        self.base = {"scenario": scenario.name, "transport": scenario.transport.kind, "seed": scenario.run.seed,
+                     "step_s": scenario.run.step_s, "duration_s": scenario.run.duration_s,
+                     "trace_schema": TRACE_SCHEMA}
+        self.n_steps = int(round(scenario.run.duration_s / scenario.run.step_s))
+        self.status, self.error, self.collisions, self.done = "ok", None, [], 0
+        self.sim = self.transport = self.recorder = self.link = self._pending = None
 
-    def record() -> None:
-        """Write the rows of the last step (they wait for the next step's ``send``)."""
-        nonlocal pending, done
-        if pending is not None:
-            rows, pending = pending, None
-            recorder.step(*rows)
-            done += 1
+    # -- phases ------------------------------------------------------------------------------
+    def execute(self) -> dict:
+        """Start, loop, stop and summarise; returns the summary (also in summary.json).
 
-    previous = stop.install()
-    try:
-        transport = _transport(scenario, out)
-        transport.launch()  # agent processes start while SUMO and the network are set up
-        sim = SumoSim(out / "sumo", scenario.road.kind, scenario.road.length_m,
-                      VehicleType(p.length, p.min_gap, p.a_max, p.v_max),
-                      [VehicleStart(v.id, v.x_m, v.v_mps) for v in scenario.vehicles],
-                      run_cfg.step_s, seed=run_cfg.seed, gui=gui)
-        link = V2xLink(scenario.network, ids, scenario.road.kind, scenario.road.length_m, run_cfg.seed)
-        recorder = Recorder(out, ids, link.trace)
-        transport.start()
-        progress = Progress(n_steps, not quiet)
-        frozen.enter_context(setup_frozen())  # (three full passes of 15 ms each in the paper run)
+        Its ``status`` is ``ok``, ``failed`` (with ``error``) or ``interrupted``; an exception
+        that is not the run's own failure is re-raised after the summary is written."""
+        t_wall = time.perf_counter()
+        self._prepare()
+        stop = StopRequest()
+        raised: BaseException | None = None
+        with stop:
+            try:
+                with ExitStack() as stack:
+                    self._start(stack, stop)
+                    self._loop(stop)
+            except AgentLost as err:
+                self.status, self.error = "failed", str(err)
+            except (Interrupted, KeyboardInterrupt):
+                self.status, self.error = "interrupted", "interrupted by the user"
+            except OSError as err:  # the machine, not the model: a full disk, a folder gone, limits
+                self.status, self.error = "failed", os_error(err)
+            except ValueError as err:
+                if self.done == 0:  # bad input found while starting: no folder that looks like a result
+                    self._unprepare()
+                    raise
+                self.status, self.error, raised = "failed", f"{type(err).__name__}: {err}", err
+            except Exception as err:  # noqa: BLE001 - a failed run says so in its summary, then re-raises
+                self.status, self.error = "failed", f"{type(err).__name__}: {err}"
+                raised = err
+            if stop.requested and self.status == "ok":  # a signal during the stop phase
+                self.status, self.error = "interrupted", "interrupted by the user"
+            result = self._summarise(time.perf_counter() - t_wall)
+        if raised is not None:
+            raise raised
+        return result
+
+    def _prepare(self) -> None:
+        """The folder, the resolved scenario (with the provenance as a comment header) and a
+        ``running`` summary naming this process; ResultsError if ``out`` cannot take the run."""
+        self._made_folder = not self.out.exists()
+        results.prepare_folder(self.out, self.overwrite)
+        (self.out / "config.toml").write_text(toml_header(self.provenance) + to_toml(self.scenario.table))
+        write_json(self.out / "summary.json", {**self.base, "status": "running", **results.owner(),
+                                               "started_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                                               "provenance": self.provenance})
+
+    def _unprepare(self) -> None:
+        """Remove what this run wrote into its folder (and the folder if the run made it)."""
+        import shutil
+
+        if self._made_folder:
+            shutil.rmtree(self.out, ignore_errors=True)
+        else:
+            for item in list(self.out.iterdir()):
+                shutil.rmtree(item, ignore_errors=True) if item.is_dir() else item.unlink(missing_ok=True)
+
+    def _start(self, stack: ExitStack, stop: StopRequest) -> None:
+        """Agents (they start meanwhile), SUMO, the network and the recorder, each closed by ``stack``;
+        unwinding stops the agents first, then closes the traces, SUMO and the agents' transport."""
+        s, run_cfg, p = self.scenario, self.scenario.run, self.scenario.automaton
+        self.transport = _transport(s, self.out, stop)
+        stack.callback(self.transport.close)
+        self.transport.launch()
+        self.sim = SumoSim(self.out / "sumo", s.road.kind, s.road.length_m,
+                           VehicleType(p.length, p.min_gap, p.a_max, p.v_max),
+                           [VehicleStart(v.id, v.x_m, v.v_mps) for v in s.vehicles],
+                           run_cfg.step_s, seed=run_cfg.seed, gui=self.gui)
+        stack.callback(self.sim.close)
+        self.link = V2xLink(s.network, self.ids, s.road.kind, s.road.length_m, run_cfg.seed)
+        self.recorder = Recorder(self.out, self.ids, self.link.trace, run_cfg.step_s)
+        stack.callback(self._close_traces)
+        stack.callback(self.transport.stop)  # (first: the agents exit while the files are closed)
+        self.transport.start()
+        stack.enter_context(setup_frozen())  # (three full passes of 15 ms each in the paper run)
+
+    def _loop(self, stop: StopRequest) -> None:
+        """The steps, until the duration, a failure, a collision (if it stops the run) or a signal."""
+        run_cfg, ids = self.scenario.run, self.ids
+        progress = Progress(self.n_steps, not self.quiet)
         deliveries, colliding = [[] for _ in ids], set()
-        truth = sim.truth()
-        for k in range(n_steps):
+        truth = self.sim.truth()
+        for k in range(self.n_steps):
             if stop.requested:
-                status, error = "interrupted", "interrupted by the user"
-                break
+                raise Interrupted
             t = k * run_cfg.step_s
             reports = [Report(vid, k, t, float(truth.x_m[i]), float(truth.v_mps[i]))
                        for i, vid in enumerate(ids)]
-            ticks = [Tick(k, vid, _sense(scenario, truth, i), deliveries[i], reports)
+            ticks = [Tick(k, vid, _sense(self.scenario, truth, i), deliveries[i], reports)
                      for i, vid in enumerate(ids)]
-            transport.send(ticks)
-            record()  # while the controllers answer
-            replies = transport.receive()
+            self.transport.send(ticks)
+            self._record()  # while the controllers answer
+            replies = self.transport.receive()
             u = np.array([r.u_mps2 for r in replies])
             beacons = [(r.vehicle, b) for r in replies for b in r.beacons]
-            next_deliveries = link.advance(t, run_cfg.step_s, truth.x_m, truth.v_mps, beacons)
-            step_collisions = sim.step(u)
-            after = sim.truth()
-            pending = (_rows(truth, after, replies, ticks), _handed(link, deliveries, t))
+            next_deliveries = self.link.advance(t, run_cfg.step_s, truth.x_m, truth.v_mps, beacons)
+            step_collisions = self.sim.step(u)
+            after = self.sim.truth()
+            self._pending = (_rows(truth, after, replies, ticks), _handed(self.link, deliveries, t))
             pairs = {(c.collider, c.victim) for c in step_collisions}
-            collisions += [c for c in step_collisions if (c.collider, c.victim) not in colliding]
+            self.collisions += [c for c in step_collisions if (c.collider, c.victim) not in colliding]
             colliding = pairs  # SUMO repeats a collision every step while the vehicles overlap
             deliveries, truth = next_deliveries, after
             progress.update(k + 1)
-            if collisions and run_cfg.stop_on_collision:
-                status, error = "failed", f"collision at t = {collisions[0].t_s:g} s"
+            if self.collisions and run_cfg.stop_on_collision:
+                self.status, self.error = "failed", f"collision at t = {self.collisions[0].t_s:g} s"
                 break
-    except AgentLost as err:
-        status, error = "failed", str(err)
-    except KeyboardInterrupt:
-        status, error = "interrupted", "interrupted by the user"
-    except Exception as err:  # noqa: BLE001 - a failed run says so in its summary, then re-raises
-        status, error = "failed", f"{type(err).__name__}: {err}"
-        raise
-    finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        frozen.close()
-        if transport is not None:
-            transport.stop()  # the agents exit while the files are closed and summarised
+
+    def _record(self) -> None:
+        """Write the rows of the last step (they wait for the next step's ``send``)."""
+        if self._pending is not None:
+            rows, self._pending = self._pending, None
+            self.recorder.step(*rows)
+            self.done += 1
+
+    def _close_traces(self) -> None:
+        """The stop phase of the traces: the last step's rows, then each trace merged into one file."""
         try:
-            if recorder is not None:
-                record()
-            for part in (sim, recorder):
-                if part is not None:
-                    part.close()
-            wall = time.perf_counter() - t_wall
-            result = {**base, "status": status, "error": error, "steps": done,
-                      "wall_time_s": wall, **summary.summarize(out, scenario, collisions, wall,
-                                                               link.busy_ratio() if link is not None else None)}
-            write_json(out / "summary.json", result)
+            self._record()
         finally:
-            if transport is not None:
-                transport.close()
-    return result
+            self.recorder.close()
+
+    def _summarise(self, wall_s: float) -> dict:
+        """summary.json: the status and the metrics of what was written; if they cannot be
+        computed (a full disk, unreadable traces), the status still says ``failed`` with why."""
+        result = {**self.base, "status": self.status, "error": self.error, "steps": self.done,
+                  "wall_time_s": wall_s}
+        try:
+            busy = self.link.busy_ratio() if self.link is not None else None
+            result.update(summary.summarize(self.out, self.scenario, self.collisions, wall_s, busy))
+            result["warnings"] = summary.warnings(result, self.scenario)
+            result["provenance"] = self.provenance
+            write_json(self.out / "summary.json", result)
+        except Exception as err:  # noqa: BLE001 - the summary must end saying what happened
+            result = {**result, "status": "failed",
+                      "error": f"{self.error + '; ' if self.error else ''}summary: {type(err).__name__}: {err}"}
+            _write_last_words(self.out / "summary.json", result)
+        return result
+
+
+def os_error(err: OSError) -> str:
+    """One line on an error of the machine: what failed, on which path, and a hint."""
+    hints = {errno.ENOSPC: "the disk is full", errno.EMFILE: "too many open files: raise `ulimit -n`, or host "
+             "several vehicles per agent process (transport.agents_per_process)",
+             errno.EAGAIN: "the process limit is reached: host several vehicles per agent process "
+             "(transport.agents_per_process)", errno.EACCES: "no permission", errno.ENOENT: "it was removed"}
+    where = f" ({err.filename})" if err.filename else ""
+    hint = hints.get(err.errno)
+    return f"{type(err).__name__}: {err.strerror or err}{where}" + (f"; {hint}" if hint else "")
+
+
+def _write_last_words(path: Path, result: dict) -> None:
+    """The summary's status and error, even on a full disk: the old file is truncated in place
+    (which frees its blocks) and the few bytes written into it."""
+    import json
+
+    text = json.dumps({k: result.get(k) for k in ("scenario", "status", "error", "steps")}) + "\n"
+    try:
+        with open(path, "r+b") as f:
+            f.truncate(0)
+            f.write(text.encode())
+    except OSError:
+        pass  # nothing can be written: readers see a dead "running" run, i.e. crashed
+
+
+def run(scenario: Scenario, out: Path, gui: bool = False, quiet: bool = False, overwrite: bool = False) -> dict:
+    """Run ``scenario`` into the folder ``out`` (new, empty, or with ``overwrite`` one that holds
+    results); returns the summary (also in summary.json)."""
+    return Run(scenario, out, gui, quiet, overwrite).execute()
 
 
 def _rows(before, after, replies, ticks) -> dict[str, list]:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import socket
 from dataclasses import dataclass
 from pathlib import Path
@@ -145,3 +146,34 @@ def _progress(folder: Path, step_s) -> tuple[int | None, float | None]:
         return 0, 0.0
     last = max(times)
     return len(times), last + step_s if isinstance(step_s, (int, float)) else last
+
+
+def prepare_folder(out: Path, overwrite: bool = False) -> None:
+    """Make ``out`` ready for a new run, or raise ResultsError naming it: a folder that holds a run
+    is emptied only with ``overwrite`` (never while that run lives); any other non-empty folder,
+    and a file, are refused."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ResultsError(f"--out {out}: is a file, not a folder")
+    if out.is_dir() and any(out.iterdir()):
+        if not is_results_folder(out):
+            raise ResultsError(f"--out {out}: the folder is not empty and holds no run; "
+                               "choose a new or empty folder")
+        if not overwrite:
+            raise ResultsError(f"--out {out}: holds the results of a run; use --overwrite to replace "
+                               "them, or choose another folder")
+        try:
+            live = status(out).status == "running"
+        except ResultsError:
+            live = False  # (no readable summary: no run to protect)
+        if live:
+            raise ResultsError(f"--out {out}: its run is still running; stop it first")
+        for item in out.iterdir():
+            shutil.rmtree(item) if item.is_dir() and not item.is_symlink() else item.unlink()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / f".write-test.{os.getpid()}"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as err:
+        raise ResultsError(f"--out {out}: cannot write there: {err.strerror}") from None

@@ -9,6 +9,7 @@ what is allowed. Built-in scenarios live in ``cosim/scenarios/<name>.toml``.
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 import typing
 from dataclasses import asdict, dataclass, fields
@@ -30,6 +31,10 @@ def _check(ok: bool, key: str, value, allowed: str) -> None:
         raise ScenarioError(f"{key} = {value!r}: {allowed}")
 
 
+SEED_MAX = 2**31 - 1
+"""The largest seed SUMO takes (a signed 32-bit integer)."""
+
+
 @dataclass(frozen=True)
 class RunConfig:
     """``[run]``: simulated time and step (s), seed, and whether a collision ends the run."""
@@ -43,6 +48,7 @@ class RunConfig:
         _check(self.duration_s > 0, "duration_s", self.duration_s, "must be > 0")
         _check(0 < self.step_s <= 1.0, "step_s", self.step_s, "must be in (0, 1] s")
         _check(self.duration_s >= self.step_s, "duration_s", self.duration_s, "must be >= step_s")
+        _check(0 <= self.seed <= SEED_MAX, "seed", self.seed, f"must be in [0, {SEED_MAX}] (SUMO's --seed)")
 
 
 @dataclass(frozen=True)
@@ -213,6 +219,7 @@ def _vehicles(table: dict, p: AutomatonParams) -> tuple[VehicleConfig, ...]:
     _check(isinstance(listed, list) and len(listed) >= 1, "vehicles", listed,
            "must list at least one vehicle ([[vehicles]] tables, front to back)")
     out: list[VehicleConfig] = []
+    seen: set[str] = set()
     for i, v in enumerate(listed):
         key = f"vehicles[{i}]"
         _check(isinstance(v, dict), key, v, "must be a table")
@@ -220,9 +227,9 @@ def _vehicles(table: dict, p: AutomatonParams) -> tuple[VehicleConfig, ...]:
         if unknown:
             raise ScenarioError(f"{key}.{unknown[0]}: unknown key; allowed: {', '.join(VEHICLE_KEYS)}")
         vid = v.get("id", f"v{i + 1}")
-        _check(isinstance(vid, str) and vid != "" and "/" not in vid, f"{key}.id", vid,
-               "must be a non-empty string without '/'")
-        _check(vid not in {o.id for o in out}, f"{key}.id", vid, "must be unique")
+        _check(isinstance(vid, str) and NAME_PATTERN.fullmatch(vid) is not None, f"{key}.id", vid, NAME_RULE)
+        _check(vid not in seen, f"{key}.id", vid, "must be unique")
+        seen.add(vid)
         speed = _convert(f"{key}.v_mps", v.get("v_mps", 0.0), float)
         _check(0 <= speed <= p.v_max, f"{key}.v_mps", speed, f"must be in [0, v_max = {p.v_max:g}]")
         placed = [k for k in ("x_m", "gap_m", "equilibrium") if k in v]
@@ -252,11 +259,25 @@ SECTIONS = {"run": RunConfig, "road": RoadConfig, "automaton": AutomatonParams, 
 TOP_KEYS = (*SECTIONS, "network", "vehicles", "platoon", "name")
 
 
+NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
+"""Scenario names and vehicle ids: letters, digits, '.', '_' and '-', at most 64 characters,
+starting with a letter or digit (a name becomes a folder name; an id goes into file names)."""
+NAME_RULE = "must be 1-64 letters, digits, '.', '_' or '-', starting with a letter or digit"
+
+
+def safe_name(text: str) -> str:
+    """``text`` with every character outside NAME_PATTERN replaced by '_' (for file stems)."""
+    out = re.sub(r"[^A-Za-z0-9._-]", "_", text)[:64]
+    return out if out and out[0].isalnum() else f"s{out}"[:64]
+
+
 def from_table(table: dict, name: str = "scenario") -> Scenario:
-    """Validate a parsed scenario table."""
+    """Validate a parsed scenario table; ``name`` (the file's stem) is used when it gives none."""
     unknown = sorted(set(table) - set(TOP_KEYS))
     if unknown:
         raise ScenarioError(f"{unknown[0]}: unknown table; allowed: {', '.join(TOP_KEYS)}")
+    name = table.get("name", safe_name(name))
+    _check(isinstance(name, str) and NAME_PATTERN.fullmatch(name) is not None, "name", name, NAME_RULE)
     parts = {k: build(cls, k, table.get(k)) for k, cls in SECTIONS.items()}
     try:
         parts["automaton"].check_g(parts["vdt"].alpha_t_max)
@@ -279,8 +300,7 @@ def from_table(table: dict, name: str = "scenario") -> Scenario:
     resolved = {k: asdict(v) for k, v in parts.items()}
     resolved["network"] = network.to_dict()
     resolved["vehicles"] = [_vehicle_table(v) for v in vehicles]
-    return Scenario(name=table.get("name", name), network=network, vehicles=vehicles,
-                    table={"name": table.get("name", name), **resolved}, **parts)
+    return Scenario(name=name, network=network, vehicles=vehicles, table={"name": name, **resolved}, **parts)
 
 
 def _vehicle_table(v: VehicleConfig) -> dict:

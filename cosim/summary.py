@@ -7,7 +7,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from cosim.recorder import numbers_of
+from cosim import results
+from cosim.parquet import numbers_of
 
 BRAKE_MPS2 = -0.01
 """A command below this is braking (first_brake_s); above -BRAKE_MPS2 it accelerates."""
@@ -45,8 +46,10 @@ def _vehicle(rows: dict, step_s: float) -> dict:
     braking = np.flatnonzero(u < BRAKE_MPS2)
     gap = rows["gap_m"][np.isfinite(rows["gap_m"])]
     err = rows["alpha_t"] - rows["alpha_t_oracle"]
+    err = err[np.isfinite(err)]  # (null on rows of controllers without alpha_T)
     age = rows["knowledge_age_s"][np.isfinite(rows["knowledge_age_s"])]
-    modes = np.bincount(rows["mode"].astype(int), minlength=7)[1:] * step_s
+    mode = rows["mode"]
+    modes = np.bincount(mode[mode > 0].astype(int), minlength=7)[1:] * step_s  # (null: -1)
     first = float(t[braking[0]]) if braking.size else None
     reaccel = reacceleration_s(t, u, rows["v_mps"], first) if first is not None else float("nan")
     return {
@@ -61,6 +64,8 @@ def _vehicle(rows: dict, step_s: float) -> dict:
         "knowledge_age_max_s": float(age.max()) if age.size else None,
         "min_ttc_s": min_ttc_s(rows["gap_m"], rows["rel_speed_mps"]),
         "max_jerk_mps3": _max_or_none(np.abs(np.diff(a)) / step_s),
+        "deliveries": int(rows["deliveries"].sum()),
+        "no_knowledge_share": float(np.mean(rows["n_ahead"] <= 0)) if t.size else None,
     }
 
 
@@ -77,27 +82,42 @@ def _leader_to_tail(kind, source, node, delay_s, hops, n_vehicles: int) -> dict:
                          for q, p in (("p50", 50), ("p95", 95), ("max", 100))}}
 
 
-def _columns(path: Path, columns: list[str] | None = None) -> dict[str, np.ndarray] | None:
-    """A Parquet file's columns as numpy arrays, None if there is no file. A string column comes
-    as ``(codes, names)``: its values are ``names[codes]`` (read as Parquet's dictionaries, not as
-    Python objects; ``dictionary_encode`` would import pyarrow.compute, 30 ms)."""
-    if not path.exists():
+def _columns(folder: Path, name: str, columns: list[str] | None = None) -> dict[str, np.ndarray] | None:
+    """Trace ``name`` of a results folder as numpy arrays (None if it was never written): floats
+    with NaN for nulls, integers with -1 for nulls, a string column as ``(codes, names)`` with
+    code -1 for null (read as Parquet's dictionaries, not as Python objects;
+    ``dictionary_encode`` would import pyarrow.compute, 30 ms)."""
+    files = results.trace_files(folder, name)
+    if not files:
         return None
-    schema = pq.read_schema(path)
-    strings = [f.name for f in schema if f.type == pa.string() and (columns is None or f.name in columns)]
-    table = pq.ParquetFile(path, read_dictionary=strings).read(columns=columns)
+    schema = pq.read_schema(files[0])
+    names = [f.name for f in schema if columns is None or f.name in columns]
+    strings = [n for n in names if schema.field(n).type == pa.string()]
+    chunks: dict[str, list] = {n: [] for n in names}
+    for f in files:
+        table = pq.ParquetFile(f, read_dictionary=strings).read(columns=names)
+        for n in names:
+            chunks[n].extend(table[n].chunks)
     out = {}
-    for name in table.column_names:
-        out[name] = (_codes(table[name].chunks) if name in strings
-                     else numbers_of(table[name].combine_chunks()))
+    for n in names:
+        if n in strings:
+            out[n] = _codes(chunks[n])
+        else:
+            kind = schema.field(n).type
+            fill = np.nan if pa.types.is_floating(kind) else (False if kind == pa.bool_() else -1)
+            parts = [numbers_of(c, fill) for c in chunks[n]]
+            out[n] = np.concatenate(parts) if parts else np.zeros(0, kind.to_pandas_dtype())
     return out
 
 
 def _codes(chunks: list[pa.DictionaryArray]) -> tuple[np.ndarray, list[str]]:
-    """Dictionary chunks (one dictionary per row group) as ``(codes, names)`` over all of them."""
+    """Dictionary chunks (one dictionary per row group) as ``(codes, names)`` over all of them;
+    null is code -1."""
     index: dict[str, int] = {}
-    codes = [np.array([index.setdefault(n, len(index)) for n in c.dictionary.to_pylist()],
-                      dtype=np.int64)[numbers_of(c.indices)] for c in chunks]
+    codes = []
+    for c in chunks:
+        lookup = np.array([index.setdefault(n, len(index)) for n in c.dictionary.to_pylist()] + [-1], dtype=np.int64)
+        codes.append(lookup[numbers_of(c.indices, -1)])  # (-1 picks the appended -1)
     return (np.concatenate(codes) if codes else np.zeros(0, np.int64)), list(index)
 
 
@@ -107,9 +127,9 @@ def _is(column: tuple[np.ndarray, list[str]], value: str) -> np.ndarray:
     return codes == names.index(value) if value in names else np.zeros(codes.size, dtype=bool)
 
 
-def _network(path: Path, n_vehicles: int) -> dict:
+def _network(folder: Path, n_vehicles: int) -> dict:
     names = ["kind", "delay_s", "source", "node", "hops"]
-    m = _columns(path, names) or {"kind": (np.zeros(0, np.int64), []),
+    m = _columns(folder, "messages", names) or {"kind": (np.zeros(0, np.int64), []),
                                    **{k: np.zeros(0) for k in names[1:]}}
     kind, delay = m["kind"], m["delay_s"]
     count = lambda k: int(_is(kind, k).sum())  # noqa: E731
@@ -121,7 +141,10 @@ def _network(path: Path, n_vehicles: int) -> dict:
         "pdr": delivered / (generated * (n_vehicles - 1)) if generated and n_vehicles > 1 else None,
         "delay_ms": {"p50": pct(50), "p95": pct(95), "p99": pct(99),
                      "max": float(d_ms.max()) if d_ms.size else None},
-        "budget_violations": count("budget_dropped"), "duplicates_suppressed": count("duplicate_dropped"),
+        "budget_violations": count("budget_dropped"),
+        "budget_dropped_share": (count("budget_dropped") / (delivered + count("budget_dropped"))
+                                 if delivered + count("budget_dropped") else None),
+        "duplicates_suppressed": count("duplicate_dropped"),
         "stale_dropped": count("stale_dropped"), "lost_impairment": count("lost"),
         "forwarded": count("forwarded"), "transmissions": count("tx_start"),
         "leader_to_tail": _leader_to_tail(np.array(kind[1], dtype=object)[kind[0]], m["source"], m["node"],
@@ -132,7 +155,7 @@ def _network(path: Path, n_vehicles: int) -> dict:
 def summarize(out: Path, scenario, collisions: list, wall_s: float, busy_ratio=None) -> dict:
     """The metrics of the tables written to ``out`` so far (a failed run summarises its part);
     ``busy_ratio``: per-vehicle channel busy ratios, if the network ran."""
-    cols = _columns(out / "vehicles.parquet")
+    cols = _columns(out, "vehicles")
     step = scenario.run.step_s
     per_vehicle, simulated, min_gap = {}, 0.0, None
     if cols and cols["t_s"].size:
@@ -150,7 +173,7 @@ def summarize(out: Path, scenario, collisions: list, wall_s: float, busy_ratio=N
         "min_gap_m": min_gap, "simulated_s": simulated,
         "real_time_factor": simulated / wall_s if wall_s > 0 else None,
         "vehicles": per_vehicle, "network": {
-            **_network(out / "messages.parquet", len(scenario.vehicles)),
+            **_network(out, len(scenario.vehicles)),
             **_busy(busy_ratio)},
     }
 
@@ -159,3 +182,40 @@ def _busy(busy_ratio) -> dict:
     has = busy_ratio is not None and len(busy_ratio) > 0
     return {"busy_ratio_mean": float(np.mean(busy_ratio)) if has else None,
             "busy_ratio_max": float(np.max(busy_ratio)) if has else None}
+
+
+BUDGET_WARNING_SHARE = 0.10
+"""A run warns when its delay budget drops more than this share of the messages that reached it."""
+MOSTLY = 0.5
+"""A run warns when a vehicle was without fresh knowledge for more than this share of its steps."""
+
+
+def warnings(result: dict, scenario) -> list[str]:
+    """Sentences (cause and number) on what makes a technically fine run scientifically suspect:
+    the delay budget dropping many messages, a vehicle with VDT on that never heard V2X, collisions,
+    vehicles without fresh knowledge for most of the run."""
+    out = []
+    net = result.get("network") or {}
+    share, dropped = net.get("budget_dropped_share"), net.get("budget_violations") or 0
+    if share is not None and share > BUDGET_WARNING_SHARE:
+        budget = scenario.network.budget.road_safety_s
+        imp = scenario.network.impairment
+        delay = imp.delay_s if imp.delay_model != "none" else 0.0
+        cause = (f"network.budget.road_safety_s = {budget:g} s is below the configured delay "
+                 f"(network.impairment.delay_s = {delay:g} s)" if delay >= budget else
+                 f"messages took longer than network.budget.road_safety_s = {budget:g} s")
+        out.append(f"budget dropped {100 * share:.0f} % of messages ({dropped}): {cause}")
+    collisions = result.get("collision_events") or []
+    if collisions:
+        first = collisions[0]
+        out.append(f"{len(collisions)} collision(s): the first at t = {first['t_s']:g} s, "
+                   f"{first['collider']} into {first['victim']}")
+    per_vehicle = result.get("vehicles") or {}
+    if scenario.vdt.enabled and scenario.beacon.rate_hz > 0:
+        for vid, v in list(per_vehicle.items())[1:]:
+            if v.get("deliveries") == 0:
+                out.append(f"vehicle {vid} has VDT on but received no V2X message in the whole run")
+            elif (v.get("no_knowledge_share") or 0.0) > MOSTLY:
+                out.append(f"vehicle {vid} knew of no vehicle ahead younger than vdt.staleness_s = "
+                           f"{scenario.vdt.staleness_s:g} s for {100 * v['no_knowledge_share']:.0f} % of the run")
+    return out

@@ -12,7 +12,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Collection, Iterable
+from collections.abc import Callable, Collection, Iterable
 from pathlib import Path
 
 import zenoh
@@ -134,7 +134,7 @@ class ZenohTransport(_Lockstep):
 
     def __init__(self, run_id: str, groups: list[list[HostEntry]], work_dir: Path,
                  endpoint: str | None = None, reply_timeout_s: float = 5.0,
-                 start_timeout_s: float = 60.0) -> None:
+                 start_timeout_s: float = 60.0, aborted: Callable[[], bool] = lambda: False) -> None:
         self.run_id = run_id
         self._groups = {f"a{i}": list(g) for i, g in enumerate(groups)}
         self.agents: dict[str, list[str]] = {a: [v for v, _, _ in g] for a, g in self._groups.items()}
@@ -145,6 +145,7 @@ class ZenohTransport(_Lockstep):
         self._endpoint = endpoint
         self._reply_timeout_s = reply_timeout_s
         self._start_timeout_s = start_timeout_s
+        self._aborted = aborted  # polled while waiting: True ends the wait with KeyboardInterrupt
         self.processes: dict[str, subprocess.Popen] = {}
         """Agent name -> its process (once started)."""
         self.wall_barrier_s: list[float] = []
@@ -285,6 +286,8 @@ class ZenohTransport(_Lockstep):
         """Handle events until ``have`` holds every agent; AgentLost on a loss or at the timeout."""
         deadline = time.monotonic() + timeout_s
         while len(have) < len(self.agents):
+            if self._aborted():
+                raise KeyboardInterrupt
             now = time.monotonic()
             if now >= self._next_poll:  # every POLL_S across steps, not at each step's start
                 self._check_processes()

@@ -77,14 +77,20 @@ def _agents_of(folder):
     return [int(p) for p in found.stdout.split()]
 
 
+def wait_for_part(out, proc, name="vehicles", timeout_s=120.0):
+    """Wait until the run has written a part of trace ``name`` (it has run at least a second)."""
+    deadline = time.monotonic() + timeout_s
+    while not list((out / f"{name}.parts").glob("part-*.parquet")):
+        assert proc.poll() is None, f"the run ended early: {proc.communicate()}"
+        assert time.monotonic() < deadline, f"no {name} part after {timeout_s} s"
+        time.sleep(0.05)
+
+
 def test_killing_an_agent_fails_the_run_naming_the_vehicle(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", "paper", "--quiet", "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 60
-    while time.time() < deadline and (len(_agents_of(out)) < 5 or not (out / "sumo").exists()):
-        time.sleep(0.2)
-    time.sleep(1.0)  # let it run a few steps
+    wait_for_part(out, proc)
     pids = _agents_of(out)
     assert len(pids) == 5, "agents did not start"
     assert proc.poll() is None, f"the run ended before the kill: {proc.communicate()}"
@@ -107,10 +113,7 @@ def test_ctrl_c_interrupts_and_says_so(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", "paper", "--quiet", "--transport",
                              "inproc", "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    deadline = time.time() + 60
-    while time.time() < deadline and not (out / "vehicles.parquet").exists():
-        time.sleep(0.1)
-    time.sleep(1.0)
+    wait_for_part(out, proc)
     proc.send_signal(signal.SIGINT)
     proc.communicate(timeout=60)
     assert proc.returncode == 130
