@@ -5,8 +5,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from vehicles import (AutomatonParams, Controller, Mode, Sensing, StateReport, VdtParams,
-                      advance, control)
+from vehicles import (AppMessage, AutomatonParams, Controller, Mode, Received, Sensing, StateReport,
+                      VdtParams, advance, control)
 
 P = AutomatonParams()
 
@@ -15,30 +15,46 @@ def report(src, t, x, v, serial=0):
     return StateReport(src, serial, t, x, v)
 
 
+def delivery(src, t, x, v, serial=0, along="x"):
+    """A report delivered at its generation time; along_m is its x_m unless given."""
+    return Received(report(src, t, x, v, serial), t, 1, x if along == "x" else along)
+
+
 def make(**kw):
     return Controller("v3", kw.pop("params", P), kw.pop("vdt", VdtParams()), 0.1, **kw)
 
 
 def test_knowledge_keeps_newest_and_ignores_old_repeated_and_own():
     c = make()
-    assert c.receive(report("v1", 1.0, 500, 30))
-    assert not c.receive(report("v1", 1.0, 501, 31))   # repeated timestamp
-    assert not c.receive(report("v1", 0.9, 499, 29))   # older
-    assert c.receive(report("v1", 1.1, 503, 30, 1))    # newer replaces
-    assert not c.receive(report("v3", 1.2, 0, 0))      # own report
-    assert c.knowledge["v1"].t_gen_s == 1.1 and set(c.knowledge) == {"v1"}
+    assert c.receive(delivery("v1", 1.0, 500, 30))
+    assert not c.receive(delivery("v1", 1.0, 501, 31))   # repeated timestamp
+    assert not c.receive(delivery("v1", 0.9, 499, 29))   # older
+    assert c.receive(delivery("v1", 1.1, 503, 30, 1))    # newer replaces
+    assert not c.receive(delivery("v3", 1.2, 0, 0))      # own report
+    assert not c.receive(Received(AppMessage("v1", 9, 1.3, 32, "road_safety", b"x"), 1.3, 1))
+    assert c.knowledge["v1"].message.t_gen_s == 1.1 and set(c.knowledge) == {"v1"}
 
 
 def test_stale_knowledge_is_dropped_and_only_vehicles_ahead_count():
     c = make(vdt=VdtParams(staleness_s=0.5))
-    c.receive(report("v1", 0.0, 400.0, 30.0))
-    c.receive(report("v2", 0.6, 300.0, 20.0))
-    c.receive(report("v4", 0.6, 150.0, 25.0))  # behind us
+    c.receive(delivery("v1", 0.0, 400.0, 30.0))
+    c.receive(delivery("v2", 0.6, 300.0, 20.0))
+    c.receive(delivery("v4", 0.6, 150.0, 25.0))  # behind us
+    c.receive(delivery("v5", 0.6, 900.0, 25.0, along=None))  # not on our route: never ahead
     cmd = c.step(Sensing(0.7, 200.0, 25.0, 92.5, -5.0))
-    assert set(c.knowledge) == {"v2", "v4"}  # v1 is 0.7 s old > 0.5 s
+    assert set(c.knowledge) == {"v2", "v4", "v5"}  # v1 is 0.7 s old > 0.5 s
     assert cmd.n_ahead == 1
     assert cmd.knowledge_age_s == pytest.approx(0.1)
     assert cmd.v_n == 0.0
+
+
+def test_ahead_is_decided_on_along_m_not_on_the_senders_x_m():
+    c = make()
+    # the sender's own x_m frame says 100 m (behind), but along our route it is 50 m ahead
+    c.receive(Received(report("v1", 0.0, 100.0, 20.0), 0.0, 2, 250.0))
+    c.receive(Received(report("v2", 0.0, 900.0, 20.0), 0.0, 1, 150.0))  # the reverse
+    cmd = c.step(Sensing(0.5, 200.0, 20.0))  # v1 extrapolated: 260 m; v2: 160 m
+    assert cmd.n_ahead == 1 and cmd.knowledge_age_s == 0.5
 
 
 def test_command_uses_sensing_as_the_paper_state():
@@ -60,7 +76,7 @@ def test_alone_it_drives_as_the_leader_towards_its_target_speed():
 
 def test_oracle_replaces_knowledge_with_ground_truth():
     c = make()
-    c.receive(report("v9", 0.0, 900.0, 10.0))
+    c.receive(delivery("v9", 0.0, 900.0, 10.0))
     c.know_truth([report("v1", 5.0, 400.0, 30.0), report("v2", 5.0, 300.0, 20.0),
                   report("v3", 5.0, 200.0, 25.0)])
     assert set(c.knowledge) == {"v1", "v2"}
