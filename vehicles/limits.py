@@ -1,0 +1,32 @@
+"""Bounds of a vehicle's longitudinal motion, shared by the ACC, CACC and open-loop controllers."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from vehicles.validation import is_number, require
+
+
+@dataclass(frozen=True)
+class VehicleLimits:
+    """Acceleration and speed bounds.
+
+    Attributes:
+        a_max_mps2: bound on the commanded |u|, m/s^2 (> 0).
+        v_max_mps: top speed, m/s (> 0).
+    """
+
+    a_max_mps2: float
+    v_max_mps: float
+
+    def __post_init__(self) -> None:
+        for name in ("a_max_mps2", "v_max_mps"):
+            value = getattr(self, name)
+            require(is_number(value) and value > 0, name, value, f"{name} > 0")
+
+    def bound(self, u_mps2: float) -> float:
+        """``u_mps2`` clipped to [-a_max, a_max], m/s^2."""
+        return min(max(u_mps2, -self.a_max_mps2), self.a_max_mps2)
+
+    def keep_speed(self, u_mps2: float, v_mps: float, step_s: float) -> float:
+        """``u_mps2`` clipped so that a speed ``v_mps`` stays in [0, v_max] over a step of ``step_s``."""
+        return min(max(u_mps2, -v_mps / step_s), (self.v_max_mps - v_mps) / step_s)
