@@ -53,7 +53,7 @@ class WarningIdm:
             closing = -sensing.rel_speed_mps
             s_star = p["s0_m"] + max(0.0, v * p["time_headway_s"]
                                      + v * closing / (2.0 * math.sqrt(p["a_mps2"] * p["b_mps2"])))
-            u -= p["a_mps2"] * (s_star / max(sensing.gap_m, 0.1)) ** 2
+            u -= p["a_mps2"] * (s_star / max(sensing.gap_m, 0.1)) ** 2  # gap floor: no 1/0
         warned_at = self.warnings.get(sensing.leader, -math.inf)
         if sensing.t_s - warned_at <= p["warning_hold_s"]:
             u = min(u, 0.0)

@@ -1,11 +1,13 @@
 import math
 import struct
+from pathlib import Path
 
 import pytest
 
 from vehicles import (Acc, AccParams, AppMessage, AutomatonParams, Cacc, CaccParams, Command,
                       Controller, OpenLoop, Outgoing, Received, Sensing, StateReport, VdtParams,
                       VehicleController, VehicleLimits)
+from tests.vehicles import example_controller
 from tests.vehicles.example_controller import WARNING_PSID, WarningIdm
 
 LIM = VehicleLimits(3.0, 36.0)
@@ -62,3 +64,8 @@ def test_worked_example_warns_and_the_follower_holds_back():
 def test_worked_example_rejects_bad_parameters(params, needle):
     with pytest.raises(ValueError, match=needle):
         WarningIdm("v", params, 0.1)
+
+
+def test_docs_show_the_worked_example_as_it_is():
+    doc = Path(__file__).parents[2] / "docs" / "controllers.md"
+    assert Path(example_controller.__file__).read_text() in doc.read_text()
