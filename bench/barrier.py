@@ -2,10 +2,11 @@
 
     python bench/barrier.py [--steps 1000] [--agents 5 20] [--per-process 1]
 
-A platoon at constant speed; every beacon a vehicle sends is delivered to all the others at the
-next step, so the payloads have a realistic size. The barrier time is from publishing the ticks
-to the last reply (zenoh) or the time of the controller calls (inproc): the difference is the
-bus overhead. Process start is the time ``start()`` takes.
+A platoon at constant speed; every vehicle's state report is delivered to all the others at the
+next step, so the ticks have a realistic size. The barrier time is from publishing the ticks to
+the last reply (zenoh) or the time of the controller calls (inproc): the difference is the bus
+overhead (encoding, sealing, zenoh, the agents' decoding and checks). Process start is the time
+``start()`` takes (agents spawned, joined and ready).
 """
 from __future__ import annotations
 
@@ -13,10 +14,10 @@ import argparse
 import statistics
 import tempfile
 import time
+from dataclasses import asdict
 from pathlib import Path
 
-from cosim.host import BeaconConfig, HostConfig
-from cosim.messages import Delivery, Report, Sense, Tick
+from cosim import messages as wire
 from cosim.transport import InprocTransport, ZenohTransport, group_vehicles
 from vehicles import AutomatonParams, VdtParams
 
@@ -24,26 +25,26 @@ STEP_S = 0.1
 
 
 def run(transport, n: int, steps: int) -> None:
-    ids = [f"v{i + 1}" for i in range(n)]
-    inbox: dict[str, list[Delivery]] = {vid: [] for vid in ids}
+    inbox: list[list[wire.Delivery]] = [[] for _ in range(n)]
     for k in range(steps):
         t = k * STEP_S
         x = [1000.0 + 20.0 * t - 40.0 * i for i in range(n)]
-        truth = [Report(vid, k, t, x[i], 20.0) for i, vid in enumerate(ids)]
-        ticks = [Tick(k, vid, Sense(t, x[i], 20.0, 35.0 if i else None, 0.0 if i else None),
-                      inbox[vid], truth) for i, vid in enumerate(ids)]
-        sent = [(r.vehicle, b.report) for r in transport.step(ticks) for b in r.beacons]
-        inbox = {vid: [Delivery(rep, rep.t_gen_s + 0.002) for src, rep in sent if src != vid]
-                 for vid in ids}
+        ticks = [wire.VehicleTick(i, wire.Sensing(t, x[i], 20.0, 35.0 if i else None, 0.0 if i else None, 0.0,
+                                                  f"v{i}" if i else None), inbox[i]) for i in range(n)]
+        replies = transport.step(k, t, ticks)
+        reports = [wire.StateReport(f"v{i + 1}", k, t, x[i], 20.0, 0.0, r.u_mps2, None, None, None)
+                   for i, r in enumerate(replies)]
+        inbox = [[wire.Delivery(t + 0.002, 1, rep.x_m, rep, None) for j, rep in enumerate(reports) if j != i]
+                 for i in range(n)]
 
 
 def measure(kind: str, n: int, steps: int, per_process: int) -> tuple[float, list[float]]:
     """(start time s, barrier time of each step s)."""
-    cfg = HostConfig(AutomatonParams(), VdtParams(), STEP_S, BeaconConfig(), 1)
-    entries = [(f"v{i + 1}", i, cfg) for i in range(n)]
+    params = {"automaton": asdict(AutomatonParams()), "vdt": asdict(VdtParams())}
+    configs = [wire.VehicleConfig(i, f"v{i + 1}", "automaton", params) for i in range(n)]
     with tempfile.TemporaryDirectory() as work:
-        transport = (InprocTransport(entries) if kind == "inproc" else
-                     ZenohTransport(f"bench{n}", group_vehicles(entries, per_process), Path(work)))
+        transport = (InprocTransport(configs, STEP_S) if kind == "inproc" else
+                     ZenohTransport(f"bench{n}", group_vehicles(configs, per_process), Path(work), STEP_S))
         t0 = time.perf_counter()
         with transport:
             started = time.perf_counter() - t0

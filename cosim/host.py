@@ -1,17 +1,27 @@
-"""Hosting of one vehicle's controller: a tick in, a reply out. Used by the agent processes and by
-the in-process transport alike, so that both behave identically."""
+"""Hosting one vehicle's controller: a wire configuration makes the controller, a tick in gives a
+reply out. The agent processes and the in-process transport both use it, so both behave alike.
+
+Controllers by name (``VehicleConfig.controller``): ``automaton`` (``vehicles.Controller``),
+``acc``, ``cacc``, ``open_loop``, or ``package.module:Class``, a user's class constructed as
+``Class(vehicle_id, params, step_s)`` with its parameter table; docs/protocol.md lists each
+controller's parameter table.
+"""
 from __future__ import annotations
 
 import bisect
+import importlib
 import math
 from dataclasses import dataclass
 
-import msgspec
-import numpy as np
+from cosim import messages as wire
+from vehicles import (Acc, AccParams, AppMessage, AutomatonParams, Cacc, CaccParams, Controller, OpenLoop,
+                      Received, Sensing, StateReport, VdtParams, VehicleController, VehicleLimits)
 
-from cosim.messages import Beacon, Reply, Report, Tick
-from vehicles import AutomatonParams, Controller, Sensing, Vdt, VdtParams
-from vehicles.validation import require
+BUILTIN_CONTROLLERS = ("automaton", "acc", "cacc", "open_loop")
+
+
+class ControllerError(RuntimeError):
+    """A controller could not be made or failed; the message names the vehicle."""
 
 
 @dataclass(frozen=True)
@@ -25,89 +35,88 @@ class SpeedSchedule:
         i = bisect.bisect_right(self.times_s, t_s) - 1
         return self.speeds_mps[max(i, 0)]
 
-
-@dataclass(frozen=True)
-class BeaconConfig:
-    """Periodic state beacons: ``rate_hz`` (0: none), ``size_bytes``, random ``jitter_s`` added to
-    each period (uniform in [-jitter_s, jitter_s]); the first comes at a random phase."""
-
-    rate_hz: float = 10.0
-    size_bytes: int = 300
-    jitter_s: float = 0.0
-
-    def __post_init__(self):
-        require(0 <= self.rate_hz <= 1000, "rate_hz", self.rate_hz, "must be in [0, 1000] Hz")
-        require(0 <= self.size_bytes <= 1300, "size_bytes", self.size_bytes, "must be in [0, 1300] octets")
-        require(0 <= self.jitter_s and (self.rate_hz == 0 or self.jitter_s < 0.5 / self.rate_hz),
-                "jitter_s", self.jitter_s, "must be >= 0 and below half the beacon period")
+    @classmethod
+    def of(cls, pairs) -> SpeedSchedule | None:
+        """From ``[[t_s, v_mps], ...]`` (None: None)."""
+        return None if pairs is None else cls(tuple(float(t) for t, _ in pairs), tuple(float(v) for _, v in pairs))
 
 
-@dataclass(frozen=True)
-class HostConfig:
-    """Everything a host needs to run one vehicle's controller."""
+def user_class(name: str):
+    """The class ``package.module:Class``; ValueError naming it if it cannot be imported."""
+    module, _, attr = name.partition(":")
+    try:
+        cls = getattr(importlib.import_module(module), attr)
+    except (ImportError, AttributeError, ValueError) as err:
+        raise ValueError(f"controller = {name!r}: cannot import it ({type(err).__name__}: {err}); "
+                         f"give a built-in ({', '.join(BUILTIN_CONTROLLERS)}) or 'package.module:Class' "
+                         "importable here") from None
+    if not isinstance(cls, type):
+        raise ValueError(f"controller = {name!r}: not a class")
+    return cls
 
-    params: AutomatonParams
-    vdt: VdtParams
-    step_s: float
-    beacon: BeaconConfig
-    seed: int
-    schedule: SpeedSchedule | None = None
+
+def make_controller(cfg: wire.VehicleConfig, step_s: float) -> VehicleController:
+    """The controller of ``cfg`` (its parameter table as docs/protocol.md gives it)."""
+    p, vid = cfg.params, cfg.id
+    limits = VehicleLimits(**p["limits"]) if "limits" in p else None
+    target = SpeedSchedule.of(p.get("speed_schedule"))
+    if cfg.controller == "automaton":
+        return Controller(vid, AutomatonParams(**p["automaton"]), VdtParams(**p["vdt"]), step_s, target_speed=target)
+    if cfg.controller == "acc":
+        return Acc(vid, AccParams(**p["acc"]), limits, target_speed=target)
+    if cfg.controller == "cacc":
+        return Cacc(vid, CaccParams(**p["cacc"]), limits, step_s, fallback=AccParams(**p["acc"]), target_speed=target)
+    if cfg.controller == "open_loop":
+        return OpenLoop(vid, limits, step_s, accel_schedule=p.get("accel_schedule"), accel_sine=p.get("accel_sine"))
+    controller = user_class(cfg.controller)(vid, dict(p), step_s)
+    if not isinstance(controller, VehicleController):
+        raise ValueError(f"controller = {cfg.controller!r}: its objects have no receive(delivery) and "
+                         "step(sensing) (vehicles.VehicleController)")
+    return controller
+
+
+def _optional(x) -> float | None:
+    """A float, None for None or NaN (the wire's nil)."""
+    return None if x is None or (isinstance(x, float) and math.isnan(x)) else float(x)
+
+
+def _received(d: wire.Delivery) -> Received:
+    if d.report is not None:
+        r = d.report
+        message = StateReport(r.source, r.serial, r.t_gen_s, r.x_m, r.v_mps, r.a_mps2, r.u_mps2,
+                              r.pos_x_m, r.pos_y_m, r.heading_deg)
+    else:
+        a = d.app
+        message = AppMessage(a.source, a.serial, a.t_gen_s, a.psid, a.msg_class, a.payload)
+    return Received(message, d.t_rx_s, d.hops, d.along_m)
 
 
 class VehicleHost:
-    """One vehicle's controller, the VDT of its oracle (fed ground truth) and its beacon schedule.
+    """One vehicle's controller behind the wire messages."""
 
-    ``index`` (the vehicle's place in the scenario) seeds its beacon phase and jitter, so the
-    same run gives the same beacons whichever process hosts the vehicle.
-    """
-
-    def __init__(self, vehicle_id: str, index: int, cfg: HostConfig) -> None:
-        self.vehicle_id = vehicle_id
+    def __init__(self, cfg: wire.VehicleConfig, step_s: float) -> None:
         self.cfg = cfg
-        self.controller = Controller(vehicle_id, cfg.params, cfg.vdt, cfg.step_s, target_speed=cfg.schedule)
-        self.oracle = Vdt(cfg.vdt)  # alpha_T from the true speeds of the vehicles ahead
-        self._rng = np.random.default_rng([cfg.seed, index])
-        rate = cfg.beacon.rate_hz
-        self._period_s = 1.0 / rate if rate > 0 else math.inf
-        self._next_beacon_s = float(self._rng.uniform(0.0, self._period_s)) if rate > 0 else math.inf
-        self._serial = 0
+        try:
+            self.controller = make_controller(cfg, step_s)
+        except ValueError as err:
+            raise ValueError(f"vehicle {cfg.id}: {err}") from None
+        except Exception as err:  # noqa: BLE001 - a user's constructor: name the vehicle
+            raise ControllerError(f"vehicle {cfg.id}: controller {cfg.controller} could not be made: "
+                                  f"{type(err).__name__}: {err}") from None
 
-    def handle(self, tick: Tick) -> Reply:
-        s = tick.sensing
-        # a Report has the attributes of vehicles.StateReport: the controller takes it as it is
-        accepted = sum(self.controller.receive(d.report) for d in tick.deliveries)
-        sensing = Sensing(s.t_s, s.x_m, s.v_mps, s.gap_m, s.rel_speed_mps)
-        cmd = self.controller.step(sensing)
-        oracle = self.oracle.update(s.t_s, s.v_mps, [r.v_mps for r in tick.truth
-                                                     if r.source != self.vehicle_id and r.x_m > s.x_m])
-        return Reply(tick.step, self.vehicle_id, float(cmd.u_mps2), int(cmd.mode), cmd.alpha_t,
-                     oracle.alpha_t, cmd.v_n, cmd.n_ahead, cmd.knowledge_age_s, bool(cmd.guarded),
-                     accepted, self._beacons(s))
-
-    def _beacons(self, s) -> list[Beacon]:
-        """The beacons generated in [t, t + step): position extrapolated with the own speed."""
-        out = []
-        end = s.t_s + self.cfg.step_s
-        while self._next_beacon_s < end:
-            offset = max(self._next_beacon_s - s.t_s, 0.0)
-            out.append(Beacon(offset, self.cfg.beacon.size_bytes,
-                              Report(self.vehicle_id, self._serial, s.t_s + offset,
-                                     s.x_m + s.v_mps * offset, s.v_mps)))
-            self._serial += 1
-            jitter = self.cfg.beacon.jitter_s
-            self._next_beacon_s += self._period_s + (
-                float(self._rng.uniform(-jitter, jitter)) if jitter > 0 else 0.0)
-        return out
-
-
-HostEntry = tuple[str, int, HostConfig]
-"""(vehicle id, index in the scenario, its host configuration)."""
-
-
-def encode_hosts(entries: list[HostEntry]) -> bytes:
-    """The host configurations of an agent process, as MessagePack (validated again on decoding)."""
-    return msgspec.msgpack.encode(entries)
-
-
-def decode_hosts(data: bytes) -> list[HostEntry]:
-    return msgspec.msgpack.decode(data, type=list[HostEntry])
+    def handle(self, tick: wire.VehicleTick) -> wire.VehicleReply:
+        """The reply to one vehicle's tick; ControllerError naming the vehicle if its controller raises."""
+        try:
+            accepted = sum(bool(self.controller.receive(_received(d))) for d in tick.deliveries)
+            s = tick.sensing
+            cmd = self.controller.step(Sensing(s.t_s, s.x_m, s.v_mps, s.gap_m, s.rel_speed_mps, s.a_mps2, s.leader))
+            return wire.VehicleReply(
+                tick.vehicle, float(cmd.u_mps2), None if cmd.mode is None else int(cmd.mode), _optional(cmd.alpha_t),
+                _optional(cmd.v_n), None if cmd.n_ahead is None else int(cmd.n_ahead),
+                _optional(cmd.knowledge_age_s), None if cmd.guarded is None else bool(cmd.guarded),
+                None if cmd.degraded is None else bool(cmd.degraded), accepted,
+                [wire.Outgoing(float(m.offset_s), int(m.psid), m.msg_class, m.access_category, bool(m.relay),
+                               bytes(m.payload)) for m in cmd.messages])
+        except Exception as err:  # noqa: BLE001 - any error of a controller ends the run, naming the vehicle
+            raise ControllerError(f"vehicle {self.cfg.id}: controller {self.cfg.controller} raised "
+                                  f"{type(err).__name__}: {err}") from None

@@ -20,17 +20,18 @@ from pathlib import Path
 import numpy as np
 
 from cosim import results, summary
-from cosim.messages import Report, Sense, Tick
+from cosim import messages as wire
+from cosim.beacons import BeaconClock
 from cosim.progress import Progress
 from cosim.provenance import provenance, toml_header
 from cosim.recorder import Recorder, write_json
-from cosim.scenario import Scenario, to_toml
+from cosim.scenario import Scenario, ScenarioError, to_toml
 from cosim.signals import StopRequest
 from cosim.sumo import SumoSim, VehicleStart, VehicleType
 from cosim.transport import AgentLost, InprocTransport, ZenohTransport, group_vehicles
-from cosim.v2x import V2xLink
+from cosim.v2x import Arrival, Send, V2xLink
 from netmodel.longrun import setup_frozen
-from netmodel.wsmp import SERIAL_MODULUS
+from vehicles import Vdt
 
 
 TRACE_SCHEMA = 2
@@ -42,22 +43,33 @@ class Interrupted(Exception):
 
 
 def _transport(scenario: Scenario, out: Path, stop: StopRequest):
-    entries = scenario.host_entries()
+    configs = scenario.vehicle_configs()
     t = scenario.transport
     if t.kind == "inproc":
-        return InprocTransport(entries)
-    per = t.agents_per_process or (1 if len(entries) <= 20 else -(-len(entries) // 8))
+        external = [v.id for v in scenario.vehicles if v.agent == "external"]
+        if external:
+            raise ScenarioError(f"vehicles {', '.join(external)}: agent = 'external' needs transport.kind = 'zenoh'")
+        return InprocTransport(configs, scenario.run.step_s)
+    builtin = [c for c, v in zip(configs, scenario.vehicles) if v.agent == "builtin"]
+    external = [c for c, v in zip(configs, scenario.vehicles) if v.agent == "external"]
+    per = t.agents_per_process or (1 if len(builtin) <= 20 else -(-len(builtin) // 8))
     run_id = f"{scenario.name}-{uuid.uuid4().hex[:10]}"
-    return ZenohTransport(run_id, group_vehicles(entries, per), out / "agents",
-                          endpoint=t.endpoint or None, reply_timeout_s=t.reply_timeout_s,
-                          aborted=lambda: stop.abort)
+    return ZenohTransport(run_id, group_vehicles(builtin, per), out / "agents", scenario.run.step_s,
+                          external=external, endpoint=t.endpoint or None, reply_timeout_s=t.reply_timeout_s,
+                          join_timeout_s=t.join_timeout_s, aborted=lambda: stop.abort)
 
 
-def _sense(scenario: Scenario, truth, i: int) -> Sense:
-    gap = float(truth.gap_m[i])
-    if not np.isfinite(gap) or gap > scenario.sensing.range_m:
-        return Sense(truth.t_s, float(truth.x_m[i]), float(truth.v_mps[i]), None, None)
-    return Sense(truth.t_s, float(truth.x_m[i]), float(truth.v_mps[i]), gap, float(truth.rel_speed_mps[i]))
+class Oracle:
+    """alpha_T of each automaton vehicle from the true speeds of the vehicles ahead (an instrument
+    of the run, compared with the controller's alpha_T from V2X; never sent to a controller)."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self._vdt = [Vdt(scenario.vdt) for _ in scenario.vehicles]
+
+    def update(self, truth) -> list[float]:
+        """alpha_T of every vehicle at ``truth.t_s``."""
+        x, v = truth.x_m, truth.v_mps
+        return [vdt.update(truth.t_s, float(v[i]), v[x > x[i]].tolist()).alpha_t for i, vdt in enumerate(self._vdt)]
 
 
 class Run:
@@ -69,7 +81,7 @@ class Run:
         self.overwrite = overwrite
         self.provenance = provenance()
         self.ids = [v.id for v in scenario.vehicles]
-        self.base = {"scenario": scenario.name, "transport": scenario.transport.kind, "seed": scenario.run.seed,
+        self.base = {"scenario": scenario.name, "transport": {"kind": scenario.transport.kind}, "seed": scenario.run.seed,
                      "step_s": scenario.run.step_s, "duration_s": scenario.run.duration_s,
                      "trace_schema": TRACE_SCHEMA}
         self.n_steps = int(round(scenario.run.duration_s / scenario.run.step_s))
@@ -153,35 +165,45 @@ class Run:
 
     def _loop(self, stop: StopRequest) -> None:
         """The steps, until the duration, a failure, a collision (if it stops the run) or a signal."""
-        run_cfg, ids = self.scenario.run, self.ids
+        run_cfg, ids, scenario = self.scenario.run, self.ids, self.scenario
         progress = Progress(self.n_steps, not self.quiet)
-        deliveries, colliding = [[] for _ in ids], set()
+        clocks = [BeaconClock(scenario.beacon, run_cfg.seed, i) for i in range(len(ids))]
+        app_serials = [0] * len(ids)  # application messages sent per vehicle
+        oracle = Oracle(scenario)
+        arrivals: list[list[Arrival]] = [[] for _ in ids]
+        colliding = set()
         truth = self.sim.truth()
         for k in range(self.n_steps):
             if stop.requested:
                 raise Interrupted
             t = k * run_cfg.step_s
-            reports = [Report(vid, k, t, float(truth.x_m[i]), float(truth.v_mps[i]))
-                       for i, vid in enumerate(ids)]
-            ticks = [Tick(k, vid, _sense(self.scenario, truth, i), deliveries[i], reports)
-                     for i, vid in enumerate(ids)]
-            self.transport.send(ticks)
+            ticks = [wire.VehicleTick(i, self._sensing(truth, i), [_delivery(a) for a in arrivals[i]])
+                     for i in range(len(ids))]
+            self.transport.send(k, t, ticks)
             self._record()  # while the controllers answer
+            alpha_oracle = oracle.update(truth)
             replies = self.transport.receive()
-            u = np.array([r.u_mps2 for r in replies])
-            beacons = [(r.vehicle, b) for r in replies for b in r.beacons]
-            next_deliveries = self.link.advance(t, run_cfg.step_s, truth.x_m, truth.v_mps, beacons)
-            step_collisions = self.sim.step(u)
+            sends = _sends(truth, replies, clocks, app_serials, ids, scenario, t, run_cfg.step_s)
+            next_arrivals = self.link.advance(t, run_cfg.step_s, truth.x_m, truth.v_mps, sends)
+            step_collisions = self.sim.step(np.array([r.u_mps2 for r in replies]))
             after = self.sim.truth()
-            self._pending = (_rows(truth, after, replies, ticks), _handed(self.link, deliveries, t))
+            self._pending = (_rows(ids, truth, after, replies, ticks, alpha_oracle), _handed(arrivals, t))
             pairs = {(c.collider, c.victim) for c in step_collisions}
             self.collisions += [c for c in step_collisions if (c.collider, c.victim) not in colliding]
             colliding = pairs  # SUMO repeats a collision every step while the vehicles overlap
-            deliveries, truth = next_deliveries, after
+            arrivals, truth = next_arrivals, after
             progress.update(k + 1)
             if self.collisions and run_cfg.stop_on_collision:
                 self.status, self.error = "failed", f"collision at t = {self.collisions[0].t_s:g} s"
                 break
+
+    def _sensing(self, truth, i: int) -> wire.Sensing:
+        """Vehicle i's on-board sensing: its state, and the vehicle ahead within sensing range."""
+        x, v, a = float(truth.x_m[i]), float(truth.v_mps[i]), float(truth.a_mps2[i])
+        gap = float(truth.gap_m[i])
+        if not np.isfinite(gap) or gap > self.scenario.sensing.range_m:
+            return wire.Sensing(truth.t_s, x, v, None, None, a, None)
+        return wire.Sensing(truth.t_s, x, v, gap, float(truth.rel_speed_mps[i]), a, truth.ahead[i])
 
     def _record(self) -> None:
         """Write the rows of the last step (they wait for the next step's ``send``)."""
@@ -205,6 +227,8 @@ class Run:
         try:
             busy = self.link.busy_ratio() if self.link is not None else None
             result.update(summary.summarize(self.out, self.scenario, self.collisions, wall_s, busy))
+            result["transport"] = {"kind": self.scenario.transport.kind,
+                                   **(self.transport.counters if self.transport is not None else {})}
             result["warnings"] = summary.warnings(result, self.scenario)
             result["provenance"] = self.provenance
             write_json(self.out / "summary.json", result)
@@ -246,28 +270,59 @@ def run(scenario: Scenario, out: Path, gui: bool = False, quiet: bool = False, o
     return Run(scenario, out, gui, quiet, overwrite).execute()
 
 
-def _rows(before, after, replies, ticks) -> dict[str, list]:
+def _delivery(a: Arrival) -> wire.Delivery:
+    """An arrival as the wire's Delivery to a vehicle on the same road as its sender (the report's
+    position is where it lies along the receiver's route too)."""
+    if isinstance(a.content, wire.StateReport):
+        return wire.Delivery(a.t_rx_s, a.hops, a.content.x_m, a.content, None)
+    return wire.Delivery(a.t_rx_s, a.hops, None, None, a.content)
+
+
+def _sends(truth, replies: list[wire.VehicleReply], clocks: list[BeaconClock], app_serials: list[int],
+           ids: list[str], scenario: Scenario, t_s: float, step_s: float) -> list[Send]:
+    """The state beacons of the step (positions extrapolated with the own speed, the command just
+    given) and the vehicles' application messages, vehicle by vehicle."""
+    out = []
+    size = scenario.beacon.size_bytes
+    for r in replies:
+        i = r.vehicle
+        x, v, a, t0 = float(truth.x_m[i]), float(truth.v_mps[i]), float(truth.a_mps2[i]), truth.t_s
+        first = clocks[i].serial
+        for j, off in enumerate(clocks[i].offsets(t_s, step_s)):
+            report = wire.StateReport(ids[i], first + j, t0 + off, x + v * off, v, a, r.u_mps2, None, None, None)
+            out.append(Send(i, off, t0 + off, size, report))
+        for m in r.messages:
+            app = wire.AppMessage(ids[i], app_serials[i], t0 + m.offset_s, m.psid, m.msg_class, m.payload)
+            app_serials[i] += 1
+            out.append(Send(i, m.offset_s, t0 + m.offset_s, len(m.payload), app, m.psid, m.msg_class,
+                            m.access_category, m.relay))
+    return out
+
+
+def _rows(ids, before, after, replies: list[wire.VehicleReply], ticks, alpha_oracle) -> dict[str, list]:
     """Vehicle rows of one step: state at t_k, the command over [t_k, t_{k+1}) and a as applied."""
+    index = [r.vehicle for r in replies]
     return {
-        "t_s": [before.t_s] * len(replies), "vehicle": [r.vehicle for r in replies],
-        "x_m": before.x_m.tolist(), "v_mps": before.v_mps.tolist(), "a_mps2": after.a_mps2.tolist(),
-        "u_mps2": [r.u_mps2 for r in replies], "gap_m": before.gap_m.tolist(),
-        "rel_speed_mps": before.rel_speed_mps.tolist(), "mode": [r.mode for r in replies],
-        "alpha_t": [r.alpha_t for r in replies], "alpha_t_oracle": [r.alpha_t_oracle for r in replies],
+        "t_s": [before.t_s] * len(replies), "vehicle": [ids[i] for i in index],
+        "x_m": before.x_m[index].tolist(), "v_mps": before.v_mps[index].tolist(),
+        "a_mps2": after.a_mps2[index].tolist(), "u_mps2": [r.u_mps2 for r in replies],
+        "gap_m": before.gap_m[index].tolist(), "rel_speed_mps": before.rel_speed_mps[index].tolist(),
+        "mode": [r.mode for r in replies], "alpha_t": [r.alpha_t for r in replies],
+        "alpha_t_oracle": [alpha_oracle[i] if r.mode is not None else None for i, r in zip(index, replies)],
         "v_n": [r.v_n for r in replies], "n_ahead": [r.n_ahead for r in replies],
         "knowledge_age_s": [r.knowledge_age_s for r in replies], "guarded": [r.guarded for r in replies],
         "deliveries": [len(t.deliveries) for t in ticks], "accepted": [r.accepted for r in replies],
     }
 
 
-def _handed(link: V2xLink, deliveries, t_s: float) -> dict[str, list]:
-    """The deliveries handed to the controllers at t_s, as messages.parquet rows."""
+def _handed(arrivals: list[list[Arrival]], t_s: float) -> dict[str, list]:
+    """The arrivals handed to the controllers at t_s, as messages.parquet rows."""
     out = {"time_s": [], "node": [], "source": [], "serial": [], "delay_s": []}
-    for node, items in enumerate(deliveries):
-        for d in items:
+    for node, items in enumerate(arrivals):
+        for a in items:
             out["time_s"].append(t_s)
             out["node"].append(node)
-            out["source"].append(link.index[d.report.source])
-            out["serial"].append(d.report.serial % SERIAL_MODULUS)  # the WSM's serial
-            out["delay_s"].append(t_s - d.report.t_gen_s)
+            out["source"].append(a.source)
+            out["serial"].append(a.serial)
+            out["delay_s"].append(t_s - a.content.t_gen_s)
     return out

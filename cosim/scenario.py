@@ -12,10 +12,13 @@ import math
 import re
 import tomllib
 import typing
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
-from cosim.host import BeaconConfig, HostConfig, HostEntry, SpeedSchedule
+from cosim import bus
+from cosim import messages as wire
+from cosim.beacons import BeaconConfig
+from cosim.host import SpeedSchedule
 from netmodel.config import NetworkConfig
 from vehicles import AutomatonParams, VdtParams, thresholds
 
@@ -83,22 +86,31 @@ class TransportConfig:
     endpoint: str = ""
     agents_per_process: int = 0
     reply_timeout_s: float = 5.0
+    join_timeout_s: float = 60.0
 
     def __post_init__(self):
         _check(self.kind in ("zenoh", "inproc"), "kind", self.kind, "must be 'zenoh' or 'inproc'")
         _check(self.agents_per_process >= 0, "agents_per_process", self.agents_per_process,
                "must be >= 0 (0 = automatic)")
-        _check(self.reply_timeout_s > 0, "reply_timeout_s", self.reply_timeout_s, "must be > 0")
+        _check(0 < self.reply_timeout_s <= 3600, "reply_timeout_s", self.reply_timeout_s, "must be in (0, 3600] s")
+        _check(0 < self.join_timeout_s <= 86400, "join_timeout_s", self.join_timeout_s, "must be in (0, 86400] s")
+        if self.endpoint:
+            try:
+                bus.check_endpoint(self.endpoint, "endpoint")
+            except bus.BusError as err:
+                raise ScenarioError(str(err)) from None
 
 
 @dataclass(frozen=True)
 class VehicleConfig:
-    """One vehicle at t = 0: front-bumper position (m), speed (m/s), optional speed schedule."""
+    """One vehicle at t = 0: front-bumper position (m), speed (m/s), optional speed schedule;
+    ``agent``: "builtin" (the run starts its agent) or "external" (someone else does)."""
 
     id: str
     x_m: float
     v_mps: float
     schedule: SpeedSchedule | None = None
+    agent: str = "builtin"
 
 
 @dataclass(frozen=True)
@@ -115,11 +127,15 @@ class Scenario:
     vehicles: tuple[VehicleConfig, ...]
     table: dict  # the resolved table, as written to config.toml
 
-    def host_entries(self) -> list[HostEntry]:
-        """(vehicle id, index, HostConfig) of every vehicle, front to back."""
-        return [(v.id, i, HostConfig(self.automaton, self.vdt, self.run.step_s, self.beacon,
-                                     self.run.seed, v.schedule))
-                for i, v in enumerate(self.vehicles)]
+    def vehicle_configs(self) -> list[wire.VehicleConfig]:
+        """The wire configuration of every vehicle's controller, front to back (docs/protocol.md)."""
+        out = []
+        for i, v in enumerate(self.vehicles):
+            params = {"automaton": asdict(self.automaton), "vdt": asdict(self.vdt)}
+            if v.schedule is not None:
+                params["speed_schedule"] = [[t, x] for t, x in zip(v.schedule.times_s, v.schedule.speeds_mps)]
+            out.append(wire.VehicleConfig(i, v.id, "automaton", params))
+        return out
 
 
 def _types(cls) -> dict:
@@ -182,7 +198,8 @@ def _equilibrium_gap_m(p: AutomatonParams, v_mps: float) -> float:
     return 0.5 * (t.R + t.S) - p.length
 
 
-VEHICLE_KEYS = ("id", "v_mps", "x_m", "gap_m", "equilibrium", "speed_schedule")
+VEHICLE_KEYS = ("id", "v_mps", "x_m", "gap_m", "equilibrium", "speed_schedule", "agent")
+AGENTS = ("builtin", "external")
 PLATOON_KEYS = ("n", "x_m", "v_mps", "gap_m", "spacing_m", "equilibrium", "leader_schedule", "id_prefix")
 """``[platoon]``: n vehicles behind a leader at x_m, each follower at gap_m (bumper to bumper),
 at spacing_m (front to front) or in the middle of its equilibrium band (the default)."""
@@ -250,7 +267,9 @@ def _vehicles(table: dict, p: AutomatonParams) -> tuple[VehicleConfig, ...]:
                 x = ahead.x_m - p.length - _equilibrium_gap_m(p, ahead.v_mps)
             _check(x <= ahead.x_m - p.length, f"{key}.x_m", x,
                    f"must be behind the vehicle ahead (<= {ahead.x_m - p.length:g} m)")
-        out.append(VehicleConfig(vid, x, speed, _schedule(f"{key}.speed_schedule", v.get("speed_schedule"))))
+        agent = v.get("agent", "builtin")
+        _check(agent in AGENTS, f"{key}.agent", agent, f"must be one of {', '.join(AGENTS)}")
+        out.append(VehicleConfig(vid, x, speed, _schedule(f"{key}.speed_schedule", v.get("speed_schedule")), agent))
     return tuple(out)
 
 
@@ -307,7 +326,19 @@ def _vehicle_table(v: VehicleConfig) -> dict:
     out = {"id": v.id, "x_m": v.x_m, "v_mps": v.v_mps}
     if v.schedule is not None:
         out["speed_schedule"] = [[t, s] for t, s in zip(v.schedule.times_s, v.schedule.speeds_mps)]
+    if v.agent != "builtin":
+        out["agent"] = v.agent
     return out
+
+
+def with_external(scenario: Scenario, ids: list[str]) -> Scenario:
+    """``scenario`` with the vehicles ``ids`` driven by external agents (``cosim run --external``)."""
+    known = {v.id for v in scenario.vehicles}
+    unknown = [i for i in ids if i not in known]
+    _check(not unknown, "--external", ",".join(ids), f"names no vehicle of the scenario: {', '.join(unknown)}")
+    vehicles = tuple(replace(v, agent="external") if v.id in ids else v for v in scenario.vehicles)
+    table = {**scenario.table, "vehicles": [_vehicle_table(v) for v in vehicles]}
+    return replace(scenario, vehicles=vehicles, table=table)
 
 
 def builtin_names() -> list[str]:

@@ -1,15 +1,20 @@
-"""How the orchestrator reaches the vehicle controllers: in-process calls or agent processes over zenoh.
+"""How the orchestrator reaches the vehicle controllers: in-process calls, or agents over zenoh
+that speak the protocol of docs/protocol.md.
 
-Both transports have one interface (``launch``, ``start``, ``send`` and ``receive`` or both in
-one ``step``, ``stop``, ``close``, ``wall_barrier_s``) and give identical replies for identical
-ticks: the agents run the same ``VehicleHost`` and MessagePack carries floats as IEEE doubles.
+Both transports have one interface (``launch``, ``start``, ``send`` then ``receive``, ``stop``,
+``close``, ``counters``) and give identical replies for identical ticks: the agents run the same
+``VehicleHost`` and MessagePack carries floats as IEEE doubles. Every reply passes the same checks
+(``cosim.replies``) in both.
 """
 from __future__ import annotations
 
 import os
 import queue
+import resource
+import shutil
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Collection, Iterable
@@ -17,9 +22,9 @@ from pathlib import Path
 
 import zenoh
 
-from cosim import bus
-from cosim.host import HostEntry, VehicleHost, encode_hosts
-from cosim.messages import DecodeError, Reply, Tick, decode_replies, encode
+from cosim import bus, replies
+from cosim import messages as wire
+from cosim.host import VehicleHost
 
 POLL_S = 0.1
 """How often a waiting barrier checks that the agent processes still run (s)."""
@@ -27,10 +32,15 @@ GONE_EXIT_WAIT_S = 0.5
 """When an agent's token goes, how long to wait for its process to exit and say why, s."""
 STOP_WAIT_S = 2.0
 """How long ``close`` waits for the agents to exit before killing them (s)."""
+START_BASE_S, START_PER_PROCESS_S = 30.0, 1.0
+"""The start-up time-out of built-in agents: START_BASE_S + START_PER_PROCESS_S per process (s)."""
+FDS_PER_PROCESS = 4
+"""File descriptors the orchestrator holds per agent process (its socket, log, pipes), about."""
 
 
 class AgentLost(RuntimeError):
-    """An agent process died, lost its liveliness token or did not answer in time."""
+    """An agent process died, lost its liveliness token, did not answer in time, or broke the
+    protocol; the run fails naming its vehicles."""
 
     def __init__(self, vehicles: Iterable[str], reason: str) -> None:
         self.vehicles = list(vehicles)
@@ -38,75 +48,93 @@ class AgentLost(RuntimeError):
         super().__init__(f"lost the controller of vehicle(s) {', '.join(self.vehicles)}: {reason}")
 
 
-def group_vehicles(entries: list[HostEntry], agents_per_process: int) -> list[list[HostEntry]]:
+def group_vehicles(configs: list[wire.VehicleConfig], agents_per_process: int) -> list[list[wire.VehicleConfig]]:
     """Contiguous chunks of ``agents_per_process`` vehicles (the last may be shorter), one per process."""
     if agents_per_process < 1:
         raise ValueError(f"agents_per_process must be >= 1, got {agents_per_process}")
-    return [entries[i:i + agents_per_process] for i in range(0, len(entries), agents_per_process)]
+    return [configs[i:i + agents_per_process] for i in range(0, len(configs), agents_per_process)]
 
 
-def _check_ticks(ticks: list[Tick], vehicles: Collection[str], last_step: int | None) -> int:
-    """The step of ``ticks`` if they are one per vehicle, all for one step after ``last_step``."""
-    steps = {t.step for t in ticks}
-    names = [t.vehicle for t in ticks]
-    if len(steps) != 1 or len(names) != len(vehicles) or set(names) != set(vehicles):
-        raise ValueError(f"a step needs one tick per vehicle {sorted(vehicles)} and one step number;"
-                         f" got vehicles {names}, steps {sorted(steps)}")
-    step = steps.pop()
-    if last_step is not None and step <= last_step:
-        raise ValueError(f"step {step} does not follow step {last_step}")
-    return step
+def start_timeout_s(processes: int) -> float:
+    """The start-up time-out of ``processes`` built-in agent processes (it grows with their number)."""
+    return START_BASE_S + START_PER_PROCESS_S * processes
+
+
+def check_limits(processes: int) -> None:
+    """ValueError, with the hint, if this process may not open the descriptors or start the
+    processes that ``processes`` agents need."""
+    soft, _ = resource.getrlimit(resource.RLIMIT_NOFILE)
+    need = 64 + FDS_PER_PROCESS * processes
+    if soft != resource.RLIM_INFINITY and need > soft:
+        raise ValueError(f"transport: {processes} agent processes need about {need} file descriptors, but "
+                         f"`ulimit -n` is {soft}: raise it, or host several vehicles per process "
+                         "(transport.agents_per_process)")
+    nproc, _ = resource.getrlimit(resource.RLIMIT_NPROC)
+    if nproc != resource.RLIM_INFINITY and processes > nproc // 2:
+        raise ValueError(f"transport: {processes} agent processes come close to the process limit "
+                         f"(`ulimit -u` = {nproc}): host several vehicles per process (transport.agents_per_process)")
 
 
 class _Lockstep:
-    """``step``: ``send`` then ``receive``; between the two the caller may do other work while the
-    controllers answer."""
+    """``send`` then ``receive``; between the two the caller may work while the controllers answer."""
 
-    def send(self, ticks: list[Tick]) -> None:
+    counters: dict[str, int]
+
+    def send(self, step: int, t_s: float, ticks: list[wire.VehicleTick]) -> None:
         raise NotImplementedError
 
-    def receive(self) -> list[Reply]:
+    def receive(self) -> list[wire.VehicleReply]:
         raise NotImplementedError
 
-    def step(self, ticks: list[Tick]) -> list[Reply]:
+    def step(self, step: int, t_s: float, ticks: list[wire.VehicleTick]) -> list[wire.VehicleReply]:
         """Each vehicle's reply to its tick, in the order of ``ticks``."""
-        self.send(ticks)
+        self.send(step, t_s, ticks)
         return self.receive()
+
+
+def _check_order(step: int, last: int | None) -> None:
+    if last is not None and step <= last:
+        raise ValueError(f"step {step} does not follow step {last}")
 
 
 class InprocTransport(_Lockstep):
     """The controllers called directly in this process (for sweeps); they answer in ``send``."""
 
-    def __init__(self, entries: list[HostEntry]) -> None:
-        self._entries = list(entries)
-        self._hosts: dict[str, VehicleHost] = {}
+    def __init__(self, configs: list[wire.VehicleConfig], step_s: float) -> None:
+        self._configs, self._step_s = list(configs), step_s
+        self._ids = {c.index: c.id for c in configs}
+        self._id_list = [self._ids.get(i, "") for i in range(max(self._ids, default=-1) + 1)]
+        self._hosts: dict[int, VehicleHost] = {}
         self._last_step: int | None = None
-        self._replies: list[Reply] | None = None
+        self._replies: list[wire.VehicleReply] | None = None
+        self.counters = {"duplicate_replies": 0, "late_replies": 0, "rejected_replies": 0}
         self.wall_barrier_s: list[float] = []
         """Wall time of each step's controller calls (s)."""
 
     def launch(self) -> None:
         """Make the hosts."""
-        self._hosts = {v: VehicleHost(v, i, cfg) for v, i, cfg in self._entries}
+        self._hosts = {c.index: VehicleHost(c, self._step_s) for c in self._configs}
 
     def start(self) -> None:
         """Make the hosts unless ``launch`` did."""
         if not self._hosts:
             self.launch()
 
-    def send(self, ticks: list[Tick]) -> None:
+    def send(self, step: int, t_s: float, ticks: list[wire.VehicleTick]) -> None:
         """Call each vehicle's controller with its tick."""
-        self._last_step = _check_ticks(ticks, self._hosts.keys(), self._last_step)
+        _check_order(step, self._last_step)
+        self._last_step = step
         t0 = time.perf_counter()
-        self._replies = [self._hosts[t.vehicle].handle(t) for t in ticks]
+        answer = wire.Reply(step, "inproc", [self._hosts[t.vehicle].handle(t) for t in ticks])
+        self._replies = replies.check(answer, {t.vehicle: t for t in ticks}, self._id_list, self._step_s, "inproc")
         self.wall_barrier_s.append(time.perf_counter() - t0)
 
-    def receive(self) -> list[Reply]:
+    def receive(self) -> list[wire.VehicleReply]:
         """The replies to the ticks of the last ``send``, in their order."""
         if self._replies is None:
             raise RuntimeError("receive() needs a send() first")
-        replies, self._replies = self._replies, None
-        return replies
+        out, self._replies = self._replies, None
+        return out
 
     def stop(self) -> None:
         """Drop the hosts (nothing runs in the background: the same as ``close``)."""
@@ -123,122 +151,193 @@ class InprocTransport(_Lockstep):
         self.close()
 
 
-class ZenohTransport(_Lockstep):
-    """One ``python -m cosim.agent`` process per group of vehicles, in lockstep over zenoh.
+class _Peer:
+    """What the orchestrator knows of one agent."""
 
-    Agents are named ``a0``, ``a1``, ... in the order of ``groups``; ``work_dir`` receives each
-    one's hosts file (``<agent>.hosts``) and stderr (``<agent>.log``). Without ``endpoint`` this
-    session listens on a free loopback port and the agents connect to it as peers; with
-    ``endpoint`` (a zenoh router) everyone connects to the router as a client.
+    def __init__(self, name: str, configs: list[wire.VehicleConfig], secret: bus.Secret, external: bool) -> None:
+        self.name, self.configs, self.secret, self.external = name, configs, secret, external
+        self.key = secret.key_bytes
+        self.vehicles = [c.id for c in configs]
+        self.session: str | None = None  # of the Hello that joined
+        self.process: subprocess.Popen | None = None
+        self.publisher: zenoh.Publisher | None = None
+        self.tick_key = bus.tick_key(secret.run, name)
+        self.reply_key = bus.reply_key(secret.run, name)
+
+
+class ZenohTransport(_Lockstep):
+    """Agents over zenoh: one ``python -m cosim.agent`` process per group of built-in vehicles
+    (named ``a0``, ``a1``, ...), and one agent per external vehicle (``e<index>``) that someone
+    else starts.
+
+    ``work_dir`` receives each built-in agent's stderr (``<agent>.log``); the secrets (mode 0600)
+    live in a private temporary folder removed on ``close``. Without ``endpoint`` this session
+    listens on a loopback port that zenoh picks, with user/password authentication, and the agents
+    connect to it as peers; with ``endpoint`` (a zenoh router) everyone is a client of the router.
+    ``aborted`` is polled while waiting: True ends the wait with KeyboardInterrupt.
     """
 
-    def __init__(self, run_id: str, groups: list[list[HostEntry]], work_dir: Path,
-                 endpoint: str | None = None, reply_timeout_s: float = 5.0,
-                 start_timeout_s: float = 60.0, aborted: Callable[[], bool] = lambda: False) -> None:
-        self.run_id = run_id
-        self._groups = {f"a{i}": list(g) for i, g in enumerate(groups)}
-        self.agents: dict[str, list[str]] = {a: [v for v, _, _ in g] for a, g in self._groups.items()}
-        """Agent name -> the vehicles it hosts."""
-        self._vehicles = [v for vs in self.agents.values() for v in vs]
-        self._owner = {v: a for a, vs in self.agents.items() for v in vs}
+    def __init__(self, run_id: str, groups: list[list[wire.VehicleConfig]], work_dir: Path, step_s: float,
+                 external: list[wire.VehicleConfig] = (), endpoint: str | None = None,
+                 reply_timeout_s: float = 5.0, join_timeout_s: float = 60.0,
+                 aborted: Callable[[], bool] = lambda: False) -> None:
+        self.run_id, self._step_s = run_id, step_s
         self._work_dir = Path(work_dir)
         self._endpoint = endpoint
-        self._reply_timeout_s = reply_timeout_s
-        self._start_timeout_s = start_timeout_s
-        self._aborted = aborted  # polled while waiting: True ends the wait with KeyboardInterrupt
-        self.processes: dict[str, subprocess.Popen] = {}
-        """Agent name -> its process (once started)."""
+        self._reply_timeout_s, self._join_timeout_s = reply_timeout_s, join_timeout_s
+        self._start_timeout_s = start_timeout_s(len(groups))
+        self._aborted = aborted
+        self._groups, self._external = [list(g) for g in groups], list(external)
+        all_configs = [c for g in self._groups for c in g] + self._external
+        self._ids = [""] * (max((c.index for c in all_configs), default=-1) + 1)
+        for c in all_configs:
+            self._ids[c.index] = c.id
+        self.peers: dict[str, _Peer] = {}
+        self._owner: dict[int, str] = {}
+        self.counters = {"duplicate_replies": 0, "late_replies": 0, "rejected_replies": 0}
         self.wall_barrier_s: list[float] = []
         """Wall time of each step from publishing the ticks to having the last reply (s)."""
-        self.dropped_replies = 0
-        """Replies that were undecodable or not for the step awaited (ignored)."""
-        self._events: queue.SimpleQueue[tuple[str, str]] = queue.SimpleQueue()
-        self._replies_lock = threading.Lock()
+        self._events: queue.SimpleQueue[tuple[str, str, str]] = queue.SimpleQueue()
+        self._lock = threading.Lock()
         self._session: zenoh.Session | None = None
-        self._token: zenoh.LivelinessToken | None = None
-        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._token = None
+        self._secrets_dir: Path | None = None
         self._alive: set[str] = set()
-        self._replies: dict[str, list[Reply]] = {}
+        self._joined: set[str] = set()
+        self._expected: dict[str, dict[int, wire.VehicleTick]] = {}
+        self._replies: dict[str, list[wire.VehicleReply]] = {}
         self._step: int | None = None
-        self._sent: tuple[list[Tick], float] | None = None
+        self._t0 = 0.0
         self._next_poll = 0.0
         self._stopped = self._closed = False
+        self.endpoint: str | None = None
+        """Where agents connect (known after ``launch``)."""
+        self.processes: dict[str, subprocess.Popen] = {}
+        """Agent name -> its process (built-in agents, once started)."""
 
+    @property
+    def agents(self) -> dict[str, list[str]]:
+        """Agent name -> the vehicle ids it hosts."""
+        return {name: p.vehicles for name, p in self.peers.items()}
+
+    # -- start ---------------------------------------------------------------------------------
     def launch(self) -> None:
-        """Open the session and spawn the agents; returns at once (they start meanwhile)."""
+        """Open the session, write the secrets and spawn the built-in agents; returns at once."""
         if self._session is not None or self._closed:
             raise RuntimeError("a ZenohTransport starts once")
+        check_limits(len(self._groups))
+        token, password = bus.new_run_secrets()
+        self._secrets_dir = Path(tempfile.mkdtemp(prefix="cosim-secrets-"))  # (mode 0700)
         if self._endpoint:
-            listen, connect, mode = None, self._endpoint, "client"
+            mode, password = "client", ""
+            self._session = zenoh.open(bus.zenoh_config(None, [self._endpoint], mode=mode))
+            self.endpoint = self._endpoint
         else:
-            listen = connect = f"tcp/127.0.0.1:{bus.free_port()}"
             mode = "peer"
-        self._session = s = zenoh.open(
-            bus.zenoh_config(listen, [self._endpoint] if self._endpoint else [], mode=mode))
-        run = self.run_id
+            dictionary = self._secrets_dir / "users"
+            fd = os.open(dictionary, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+            with os.fdopen(fd, "w") as f:
+                f.write(f"{bus.USER}:{password}\n")
+            self._session = zenoh.open(bus.zenoh_config("tcp/127.0.0.1:0", mode=mode, password=password,
+                                                        dictionary=dictionary, adminspace=True))
+            self.endpoint = bus.listening_endpoint(self._session)
+        names = [(f"a{k}", g, False) for k, g in enumerate(self._groups)] + \
+                [(f"e{c.index}", [c], True) for c in self._external]
+        for name, configs, external in names:
+            secret = bus.Secret(wire.PROTOCOL_VERSION, self.endpoint, mode, token, name, bus.new_key(), password)
+            secret.write(self._secrets_dir / f"{name}.secret")
+            self.peers[name] = _Peer(name, configs, secret, external)
+            for c in configs:
+                self._owner[c.index] = name
+        s = self._session
+        for peer in self.peers.values():
+            s.declare_queryable(bus.join_key(token, peer.name), self._on_join)
+            peer.publisher = s.declare_publisher(peer.tick_key, express=True,
+                                                 congestion_control=zenoh.CongestionControl.BLOCK)
         # callback subscribers live as long as the session; the token as long as its object
-        s.liveliness().declare_subscriber(bus.alive_key(run, "*"), self._on_alive, history=True)
-        s.declare_subscriber(bus.reply_key(run, "*"), bus.direct(self._on_reply))
-        self._token = s.liveliness().declare_token(bus.alive_key(run, bus.ORCHESTRATOR))
-        self._publishers = {a: s.declare_publisher(bus.tick_key(run, a), express=True,
-                                                   congestion_control=zenoh.CongestionControl.BLOCK)
-                            for a in self.agents}
+        s.liveliness().declare_subscriber(bus.alive_key(token, "*"), self._on_alive, history=True)
+        s.declare_subscriber(f"cosim/{token}/reply/*", bus.direct(self._on_reply))
+        self._token = s.liveliness().declare_token(bus.alive_key(token, bus.ORCHESTRATOR))
         self._work_dir.mkdir(parents=True, exist_ok=True)
         env = {**bus.AGENT_ENV, **os.environ}
-        for agent, group in self._groups.items():
-            hosts = self._work_dir / f"{agent}.hosts"
-            hosts.write_bytes(encode_hosts(group))
-            with open(self._work_dir / f"{agent}.log", "wb") as log:
-                self.processes[agent] = subprocess.Popen(
-                    [sys.executable, "-m", "cosim.agent", "--run-id", run, "--agent", agent,
-                     "--connect", connect, "--hosts", str(hosts), "--mode", mode],
+        for peer in self.peers.values():
+            if peer.external:
+                print(f"waiting for external agent: vehicle={peer.vehicles[0]} endpoint={self.endpoint} "
+                      f"secret_file={self.secret_file(peer.name)}", file=sys.stderr, flush=True)
+                continue
+            with open(self._work_dir / f"{peer.name}.log", "wb") as log:
+                peer.process = self.processes[peer.name] = subprocess.Popen(
+                    [sys.executable, "-m", "cosim.agent", "--run-id", self.run_id, "--agent", peer.name,
+                     "--secret-file", str(self.secret_file(peer.name)),
+                     "--join-timeout", f"{self._start_timeout_s:g}"],
                     stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=log, env=env,
                     start_new_session=True)  # Ctrl-C reaches the orchestrator only
 
+    def secret_file(self, agent: str) -> Path:
+        """The secret file of an agent."""
+        return self._secrets_dir / f"{agent}.secret"
+
     def start(self) -> None:
-        """Launch (unless done) and wait up to start_timeout_s until each agent's liveliness
-        token is there."""
+        """Launch (unless done) and wait until every agent has joined and is ready: built-in ones
+        within their start-up time-out, external ones within ``join_timeout_s``."""
         if self._session is None:
             self.launch()
-        self._await(self._alive, self._start_timeout_s, "liveliness token")
+        builtin = [n for n, p in self.peers.items() if not p.external]
+        external = [n for n, p in self.peers.items() if p.external]
+        self._await(self._alive, builtin, self._start_timeout_s,
+                    lambda missing: f"no liveliness token from agent(s) {', '.join(missing)} within "
+                                    f"{self._start_timeout_s:g} s of starting {len(builtin)} agent processes "
+                                    "(too many for this machine? host several vehicles per process: "
+                                    "transport.agents_per_process)")
+        self._await(self._alive, external, self._join_timeout_s,
+                    lambda missing: f"no external agent joined for vehicle(s) "
+                                    f"{', '.join(v for n in missing for v in self.peers[n].vehicles)} within "
+                                    f"{self._join_timeout_s:g} s (transport.join_timeout_s)")
 
-    def send(self, ticks: list[Tick]) -> None:
-        """Publish each agent its ticks (returns at once; the agents answer meanwhile)."""
+    # -- steps ---------------------------------------------------------------------------------
+    def send(self, step: int, t_s: float, ticks: list[wire.VehicleTick]) -> None:
+        """Publish each agent the ticks of its vehicles (returns at once; they answer meanwhile)."""
         if self._session is None or self._closed:
             raise RuntimeError("send() needs a started, open transport")
-        self._step = _check_ticks(ticks, self._vehicles, self._step)
-        by_agent: dict[str, list[Tick]] = {a: [] for a in self.agents}
+        _check_order(step, self._step)
+        by_agent: dict[str, list[wire.VehicleTick]] = {}
         for t in ticks:
-            by_agent[self._owner[t.vehicle]].append(t)
-        with self._replies_lock:
+            by_agent.setdefault(self._owner[t.vehicle], []).append(t)
+        with self._lock:
+            self._step = step
+            self._expected = {a: {t.vehicle: t for t in ts} for a, ts in by_agent.items()}
             self._replies = {}
-        self._sent = (ticks, time.perf_counter())
+        self._t0 = time.perf_counter()
         for agent, agent_ticks in by_agent.items():
-            self._publishers[agent].put(encode(agent_ticks))
+            peer = self.peers[agent]
+            peer.publisher.put(bus.seal(peer.key, peer.tick_key, wire.encode(wire.Tick(step, t_s, agent_ticks))))
+        self._order = [t.vehicle for t in ticks]
 
-    def receive(self) -> list[Reply]:
+    def receive(self) -> list[wire.VehicleReply]:
         """Wait for every agent's reply to the last ``send``; the replies in the order of its ticks.
 
-        Raises ``AgentLost`` if an agent dies (noticed within about POLL_S), loses its token or
-        does not answer within reply_timeout_s.
-        """
-        if self._sent is None:
-            raise RuntimeError("receive() needs a send() first")
-        (ticks, t0), self._sent = self._sent, None
-        self._await(self._replies, self._reply_timeout_s, f"reply to step {self._step}")
-        self.wall_barrier_s.append(time.perf_counter() - t0)
+        Raises ``AgentLost`` if an agent dies (noticed within about POLL_S), loses its token, does
+        not answer within reply_timeout_s or breaks the protocol."""
+        waiting = list(self._expected)
+        self._await(self._replies, waiting, self._reply_timeout_s,
+                    lambda missing: f"no reply to step {self._step} from agent(s) {', '.join(missing)} "
+                                    f"within {self._reply_timeout_s:g} s")
+        self.wall_barrier_s.append(time.perf_counter() - self._t0)
         by_vehicle = {r.vehicle: r for rs in self._replies.values() for r in rs}
-        return [by_vehicle[t.vehicle] for t in ticks]
+        return [by_vehicle[v] for v in self._order]
 
+    # -- end -----------------------------------------------------------------------------------
     def stop(self) -> None:
-        """Send the stop message (once) and return; the agents exit meanwhile."""
+        """Send every agent the Stop (once) and return; the agents exit meanwhile."""
         if self._session is not None and not self._stopped:
-            self._session.put(bus.stop_key(self.run_id), b"",
-                              congestion_control=zenoh.CongestionControl.BLOCK)
+            for peer in self.peers.values():
+                key = bus.stop_key(peer.secret.run, peer.name)
+                self._session.put(key, bus.seal(peer.key, key, wire.encode(wire.Stop("end of run"))),
+                                  congestion_control=zenoh.CongestionControl.BLOCK)
         self._stopped = True
 
     def close(self) -> None:
-        """Stop, wait up to STOP_WAIT_S for the agents, kill the rest, close."""
+        """Stop, wait up to STOP_WAIT_S for the agents, kill the rest, close, remove the secrets."""
         if self._closed:
             return
         self.stop()
@@ -252,6 +351,8 @@ class ZenohTransport(_Lockstep):
                 proc.wait()
         if self._session is not None:
             self._session.close()
+        if self._secrets_dir is not None:
+            shutil.rmtree(self._secrets_dir, ignore_errors=True)
 
     def __enter__(self) -> ZenohTransport:
         try:
@@ -264,28 +365,83 @@ class ZenohTransport(_Lockstep):
     def __exit__(self, *_exc) -> None:
         self.close()
 
-    # zenoh callbacks (zenoh's threads): hand over to the waiting thread
+    # -- zenoh callbacks (zenoh's threads): hand over to the waiting thread ---------------------
+    def _on_join(self, query: zenoh.Query) -> None:
+        name = bus.key_leaf(query.key_expr)
+        peer = self.peers.get(name)
+        body = bus.unseal(peer.key, str(query.key_expr), query.payload.to_bytes()) if (
+            peer is not None and query.payload is not None) else None
+        try:
+            hello = wire.decode_hello(body) if body is not None else None
+        except wire.DecodeError:
+            hello = None
+        if hello is None:
+            with self._lock:
+                self.counters["rejected_replies"] += 1
+            return  # (not from an invited agent: no answer at all)
+        reason = None
+        if hello.protocol != wire.PROTOCOL_VERSION:
+            reason = f"agent {name} speaks protocol {hello.protocol}; this run speaks {wire.PROTOCOL_VERSION}"
+        elif peer.external and hello.vehicles and hello.vehicles != peer.vehicles:
+            reason = f"this secret is for vehicle {peer.vehicles[0]}, not {', '.join(hello.vehicles)}"
+        with self._lock:
+            if reason is None and peer.session is not None and peer.session != hello.session:
+                reason = f"vehicle(s) {', '.join(peer.vehicles)} announced a second time (another agent session)"
+            elif reason is None:
+                peer.session = hello.session
+        config = wire.Config(wire.PROTOCOL_VERSION, self.run_id, self._step_s, peer.configs) if reason is None else None
+        answer = wire.JoinReply(wire.PROTOCOL_VERSION, reason is None, reason, config)
+        reply_key = f"{query.key_expr}/config"
+        query.reply(str(query.key_expr), bus.seal(peer.key, reply_key, wire.encode(answer)))
+        if reason is not None:
+            self._events.put(("fatal", name, reason))
+
     def _on_alive(self, sample: zenoh.Sample) -> None:
         kind = "alive" if sample.kind == zenoh.SampleKind.PUT else "gone"
-        self._events.put((kind, bus.key_leaf(sample.key_expr)))
+        self._events.put((kind, bus.key_leaf(sample.key_expr), ""))
 
     def _on_reply(self, sample: zenoh.Sample) -> None:
         """Keep a valid reply to the awaited step; wake the waiting thread once all are in."""
-        agent = bus.key_leaf(sample.key_expr)
+        name = bus.key_leaf(sample.key_expr)
+        peer = self.peers.get(name)
         payload = sample.payload.to_bytes()
-        with self._replies_lock:  # the step cannot move on while this reply is checked
-            replies = self._valid_replies(agent, payload) if agent in self.agents else None
-            if replies is None:
-                self.dropped_replies += 1
-            elif agent not in self._replies:
-                self._replies[agent] = replies
-                if len(self._replies) == len(self.agents):
-                    self._events.put(("replies", ""))
+        body = bus.unseal(peer.key, peer.reply_key, payload) if (
+            peer is not None and len(payload) <= replies.MAX_REPLY_BYTES) else None
+        try:
+            reply = wire.decode_reply(body) if body is not None else None
+        except wire.DecodeError:
+            reply = None
+        with self._lock:  # the step cannot move on while this reply is checked
+            if reply is None:
+                self.counters["rejected_replies"] += 1
+                return
+            if reply.session != peer.session:
+                self._events.put(("fatal", name, f"a reply for vehicle(s) {', '.join(peer.vehicles)} came from "
+                                                 "another agent session than the one that joined"))
+                return
+            if self._step is None or reply.step < self._step:
+                self.counters["late_replies"] += 1
+                return
+            if reply.step > self._step or name not in self._expected:
+                self.counters["rejected_replies"] += 1
+                return
+            if name in self._replies:
+                self.counters["duplicate_replies"] += 1
+                return
+            try:
+                self._replies[name] = replies.check(reply, self._expected[name], self._ids, self._step_s, name)
+            except replies.ReplyError as err:
+                self._events.put(("fatal", name, str(err)))
+                return
+            if len(self._replies) == len(self._expected):
+                self._events.put(("replies", "", ""))
 
-    def _await(self, have: Collection[str], timeout_s: float, what: str) -> None:
-        """Handle events until ``have`` holds every agent; AgentLost on a loss or at the timeout."""
+    # -- waiting -------------------------------------------------------------------------------
+    def _await(self, have: Collection[str], wanted: list[str], timeout_s: float, what: Callable[[list[str]], str]) -> None:
+        """Handle events until ``have`` holds every agent of ``wanted``; AgentLost on a loss, a
+        protocol fault or at the time-out."""
         deadline = time.monotonic() + timeout_s
-        while len(have) < len(self.agents):
+        while any(a not in have for a in wanted):
             if self._aborted():
                 raise KeyboardInterrupt
             now = time.monotonic()
@@ -293,28 +449,25 @@ class ZenohTransport(_Lockstep):
                 self._check_processes()
                 self._next_poll = now + POLL_S
             if now >= deadline:
-                missing = [a for a in self.agents if a not in have]
-                raise AgentLost([v for a in missing for v in self.agents[a]],
-                                f"no {what} from agent(s) {', '.join(missing)} within {timeout_s} s")
+                missing = [a for a in wanted if a not in have]
+                raise AgentLost([v for a in missing for v in self.peers[a].vehicles], what(missing))
             try:
-                kind, agent = self._events.get(timeout=min(POLL_S, deadline - now))
+                kind, agent, reason = self._events.get(timeout=min(POLL_S, deadline - now))
             except queue.Empty:
                 continue
-            if kind == "alive" and agent in self.agents:
+            if kind == "alive" and agent in self.peers:
                 self._alive.add(agent)
-            elif kind == "gone" and agent in self.agents:
+            elif kind == "gone" and agent in self.peers and self._gone(agent):
                 self._check_exit(agent, GONE_EXIT_WAIT_S)  # an exited process says why
-                raise AgentLost(self.agents[agent], f"liveliness token of agent {agent} is gone")
+                raise AgentLost(self.peers[agent].vehicles, f"liveliness token of agent {agent} is gone")
+            elif kind == "fatal":
+                raise AgentLost(self.peers[agent].vehicles, reason)
 
-    def _valid_replies(self, agent: str, payload: bytes) -> list[Reply] | None:
-        try:
-            replies = decode_replies(payload)
-        except DecodeError:
-            return None
-        names = [r.vehicle for r in replies]
-        ok = (len(names) == len(self.agents[agent]) and set(names) == set(self.agents[agent])
-              and all(r.step == self._step for r in replies))
-        return replies if ok else None
+    def _gone(self, agent: str) -> bool:
+        """Whether an agent's token is really gone (a DELETE can come from another session that
+        declared the same key: the token of the agent itself is still there then)."""
+        key = bus.alive_key(self.peers[agent].secret.run, agent)
+        return not list(self._session.liveliness().get(key, timeout=2.0))
 
     def _check_processes(self) -> None:
         for agent in self.processes:
@@ -331,7 +484,7 @@ class ZenohTransport(_Lockstep):
         except subprocess.TimeoutExpired:
             return
         if status is not None:
-            raise AgentLost(self.agents[agent], f"agent process {agent} (pid {proc.pid}) exited"
+            raise AgentLost(self.peers[agent].vehicles, f"agent process {agent} (pid {proc.pid}) exited"
                             f" with status {status}{_last_line(self._work_dir / f'{agent}.log')}")
 
 

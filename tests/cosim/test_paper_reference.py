@@ -1,8 +1,9 @@
 """The paper scenario reproduces its reference traces (tests/data/paper_reference, made at commit
 bf3a363): every column of vehicles.parquet and messages.parquet that existed then, and every
 summary value but the wall-clock ones. Sanctioned changes are applied to the reference first:
-missing values are Parquet nulls (NaN, -1 and "" were written before), and a vehicle hearing its
-own message echoed by a relay is a ``duplicate_dropped`` row with reason ``own_echo``."""
+missing values are Parquet nulls (NaN, -1 and "" were written before), a vehicle hearing its
+own message echoed by a relay is a ``duplicate_dropped`` row with reason ``own_echo``, and the
+summary's ``transport`` is a table (its ``kind`` the former value, beside the reply counters)."""
 from __future__ import annotations
 
 import json
@@ -91,6 +92,7 @@ def test_traces_match_the_reference(paper_run, name):
 def test_summary_matches_the_reference(paper_run):
     ref = json.loads((REFERENCE / "summary.json").read_text())
     got = results.read_summary(paper_run)
+    assert got["transport"]["kind"] == ref.pop("transport")  # now a table, with the reply counters
     if "own_echo_dropped" in got["network"]:  # own echoes are no longer duplicates
         assert got["network"]["own_echo_dropped"] == _own_echoes() > 0
         ref["network"]["duplicates_suppressed"] -= _own_echoes()

@@ -72,8 +72,9 @@ def test_zenoh_and_inproc_give_identical_tables(tmp_path, name, duration):
     assert out["zenoh"][1].num_rows > 1000
 
 
-def _agents_of(folder):
-    found = subprocess.run(["pgrep", "-f", f"cosim.agent.*{folder}"], capture_output=True, text=True)
+def _agents_of(proc):
+    """The agent processes a run started."""
+    found = subprocess.run(["pgrep", "-P", str(proc.pid), "-f", "cosim.agent"], capture_output=True, text=True)
     return [int(p) for p in found.stdout.split()]
 
 
@@ -91,7 +92,7 @@ def test_killing_an_agent_fails_the_run_naming_the_vehicle(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", "paper", "--quiet", "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     wait_for_part(out, proc)
-    pids = _agents_of(out)
+    pids = _agents_of(proc)
     assert len(pids) == 5, "agents did not start"
     assert proc.poll() is None, f"the run ended before the kill: {proc.communicate()}"
     argv = (Path("/proc") / str(pids[2]) / "cmdline").read_bytes().split(b"\0")
@@ -106,7 +107,7 @@ def test_killing_an_agent_fails_the_run_naming_the_vehicle(tmp_path):
     assert summary["status"] == "failed" and "lost the controller of vehicle" in summary["error"]
     assert f"v{int(agent[1:]) + 1}" in summary["error"] and "run failed" in err, (agent, summary["error"])
     assert pq.read_table(out / "vehicles.parquet").num_rows > 0  # what was produced is kept
-    assert not _agents_of(out), "agents left behind"
+    assert not any(os.path.exists(f"/proc/{p}") for p in pids), "agents left behind"
 
 
 def test_ctrl_c_interrupts_and_says_so(tmp_path):

@@ -88,19 +88,17 @@ def test_sigkill_of_a_zenoh_run_leaves_no_agent_behind(tmp_path):
     out = tmp_path / "run"
     proc = start(out, transport="zenoh")
     wait_for_parts(out, proc)
+    agents = subprocess.run(["pgrep", "-P", str(proc.pid), "-f", "cosim.agent"], capture_output=True,
+                            text=True).stdout.split()
+    assert len(agents) == 5
     proc.kill()
     proc.communicate(timeout=60)
     check_parts(out)
     deadline = time.monotonic() + 30
-    while _agents(out):
+    while any(Path(f"/proc/{pid}").exists() for pid in agents):
         assert time.monotonic() < deadline, "agents outlived the orchestrator"
         time.sleep(0.1)
     assert status_word(out) == "crashed"
-
-
-def _agents(out: Path) -> list[str]:
-    found = subprocess.run(["pgrep", "-f", f"cosim.agent.*{out}"], capture_output=True, text=True)
-    return found.stdout.split()
 
 
 def _whole(out: Path, summary: dict) -> None:
