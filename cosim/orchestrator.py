@@ -31,7 +31,7 @@ from cosim.sumo import SumoSim, VehicleStart, VehicleType
 from cosim.transport import AgentLost, InprocTransport, ZenohTransport, group_vehicles
 from cosim.v2x import Arrival, Send, V2xLink
 from netmodel.longrun import setup_frozen
-from vehicles import Vdt
+from vehicles import ActuatorLag, Vdt
 
 
 TRACE_SCHEMA = 2
@@ -170,6 +170,8 @@ class Run:
         clocks = [BeaconClock(scenario.beacon, run_cfg.seed, i) for i in range(len(ids))]
         app_serials = [0] * len(ids)  # application messages sent per vehicle
         oracle = Oracle(scenario)
+        lags = [ActuatorLag(scenario.vehicle.actuator_lag_s, run_cfg.step_s) for _ in ids]
+        controllers = [v.controller for v in scenario.vehicles]
         arrivals: list[list[Arrival]] = [[] for _ in ids]
         colliding = set()
         truth = self.sim.truth()
@@ -185,9 +187,10 @@ class Run:
             replies = self.transport.receive()
             sends = _sends(truth, replies, clocks, app_serials, ids, scenario, t, run_cfg.step_s)
             next_arrivals = self.link.advance(t, run_cfg.step_s, truth.x_m, truth.v_mps, sends)
-            step_collisions = self.sim.step(np.array([r.u_mps2 for r in replies]))
+            step_collisions = self.sim.step(np.array([lags[r.vehicle].apply(r.u_mps2) for r in replies]))
             after = self.sim.truth()
-            self._pending = (_rows(ids, truth, after, replies, ticks, alpha_oracle), _handed(arrivals, t))
+            self._pending = (_rows(ids, controllers, truth, after, replies, ticks, alpha_oracle),
+                             _handed(arrivals, t))
             pairs = {(c.collider, c.victim) for c in step_collisions}
             self.collisions += [c for c in step_collisions if (c.collider, c.victim) not in colliding]
             colliding = pairs  # SUMO repeats a collision every step while the vehicles overlap
@@ -299,7 +302,7 @@ def _sends(truth, replies: list[wire.VehicleReply], clocks: list[BeaconClock], a
     return out
 
 
-def _rows(ids, before, after, replies: list[wire.VehicleReply], ticks, alpha_oracle) -> dict[str, list]:
+def _rows(ids, controllers, before, after, replies: list[wire.VehicleReply], ticks, alpha_oracle) -> dict[str, list]:
     """Vehicle rows of one step: state at t_k, the command over [t_k, t_{k+1}) and a as applied."""
     index = [r.vehicle for r in replies]
     return {
@@ -312,6 +315,7 @@ def _rows(ids, before, after, replies: list[wire.VehicleReply], ticks, alpha_ora
         "v_n": [r.v_n for r in replies], "n_ahead": [r.n_ahead for r in replies],
         "knowledge_age_s": [r.knowledge_age_s for r in replies], "guarded": [r.guarded for r in replies],
         "deliveries": [len(t.deliveries) for t in ticks], "accepted": [r.accepted for r in replies],
+        "controller": [controllers[i] for i in index], "degraded": [r.degraded for r in replies],
     }
 
 

@@ -27,11 +27,12 @@ VEHICLE_SCHEMA = pa.schema([
     ("rel_speed_mps", pa.float64()), ("mode", pa.int8()), ("alpha_t", pa.float64()),
     ("alpha_t_oracle", pa.float64()), ("v_n", pa.float64()), ("n_ahead", pa.int32()),
     ("knowledge_age_s", pa.float64()), ("guarded", pa.bool_()), ("deliveries", pa.int32()),
-    ("accepted", pa.int32()),
+    ("accepted", pa.int32()), ("controller", pa.string()), ("degraded", pa.bool_()),
 ])
 """One row per vehicle and step: state at t_s (SUMO), the command held over [t_s, t_s + step)
 (u as commanded, a as SUMO applied it), what the controller used, the V2X deliveries it got."""
-_OPTIONAL = frozenset(("mode", "alpha_t", "alpha_t_oracle", "v_n", "n_ahead", "knowledge_age_s", "guarded"))
+_OPTIONAL = frozenset(("mode", "alpha_t", "alpha_t_oracle", "v_n", "n_ahead", "knowledge_age_s", "guarded",
+                       "degraded"))
 """Vehicle columns that a controller may leave out (None in its rows)."""
 
 HANDED_OVER = "handed_over"
@@ -101,6 +102,8 @@ class Recorder:
         for f in VEHICLE_SCHEMA:
             if f.name == "vehicle":
                 out[f.name] = names_at(names, [self._index[v] for v in rows["vehicle"]])
+            elif f.type == pa.string():
+                out[f.name] = strings(rows[f.name])
             elif f.name in _OPTIONAL:
                 out[f.name] = optional_array(rows[f.name], f.type)
             else:

@@ -18,9 +18,9 @@ from pathlib import Path
 from cosim import bus
 from cosim import messages as wire
 from cosim.beacons import BeaconConfig
-from cosim.host import SpeedSchedule
+from cosim.host import BUILTIN_CONTROLLERS, SpeedSchedule, user_class
 from netmodel.config import NetworkConfig
-from vehicles import AutomatonParams, VdtParams, thresholds
+from vehicles import AccParams, AutomatonParams, CaccParams, OpenLoop, VdtParams, VehicleLimits, thresholds
 
 BUILTIN_DIR = Path(__file__).parent / "scenarios"
 
@@ -102,6 +102,45 @@ class TransportConfig:
 
 
 @dataclass(frozen=True)
+class VehicleDynamics:
+    """``[vehicle]``: the first-order lag tau between a command and the applied acceleration,
+    a' = (u - a) / tau, for every controller (s; 0: applied as commanded)."""
+
+    actuator_lag_s: float = 0.0
+
+    def __post_init__(self):
+        _check(0 <= self.actuator_lag_s <= 10, "actuator_lag_s", self.actuator_lag_s, "must be in [0, 10] s")
+
+
+@dataclass(frozen=True)
+class Controllers:
+    """``[controllers]``: the ACC's and the CACC's parameters, and the table of each user class
+    (``[controllers."package.module:Class"]``, handed to it as it is)."""
+
+    acc: AccParams = AccParams()
+    cacc: CaccParams = CaccParams()
+    user: dict = None
+
+    def table(self, name: str) -> dict:
+        return dict((self.user or {}).get(name, {}))
+
+
+def _controllers(table) -> Controllers:
+    table = {} if table is None else table
+    _check(isinstance(table, dict), "controllers", table, "must be a table")
+    user = {}
+    for name, sub in table.items():
+        if name in ("acc", "cacc"):
+            continue
+        _check(USER_CLASS.fullmatch(name) is not None, f"controllers.{name}", "...",
+               "must be acc, cacc or a user's class 'package.module:Class' (a quoted key)")
+        _check(isinstance(sub, dict), f"controllers.{name}", sub, "must be a table")
+        user[name] = sub
+    return Controllers(build(AccParams, "controllers.acc", table.get("acc")),
+                       build(CaccParams, "controllers.cacc", table.get("cacc")), user)
+
+
+@dataclass(frozen=True)
 class VehicleConfig:
     """One vehicle at t = 0: front-bumper position (m), speed (m/s), optional speed schedule;
     ``agent``: "builtin" (the run starts its agent) or "external" (someone else does)."""
@@ -111,6 +150,9 @@ class VehicleConfig:
     v_mps: float
     schedule: SpeedSchedule | None = None
     agent: str = "builtin"
+    controller: str = "automaton"
+    accel_schedule: tuple | None = None
+    accel_sine: tuple | None = None
 
 
 @dataclass(frozen=True)
@@ -126,16 +168,31 @@ class Scenario:
     network: NetworkConfig
     vehicles: tuple[VehicleConfig, ...]
     table: dict  # the resolved table, as written to config.toml
+    vehicle: VehicleDynamics = VehicleDynamics()
+    controllers: Controllers = Controllers()
 
     def vehicle_configs(self) -> list[wire.VehicleConfig]:
         """The wire configuration of every vehicle's controller, front to back (docs/protocol.md)."""
-        out = []
-        for i, v in enumerate(self.vehicles):
+        return [wire.VehicleConfig(i, v.id, v.controller, self._params(v)) for i, v in enumerate(self.vehicles)]
+
+    def _params(self, v: VehicleConfig) -> dict:
+        """The parameter table of a vehicle's controller (docs/protocol.md)."""
+        limits = {"a_max_mps2": self.automaton.a_max, "v_max_mps": self.automaton.v_max}
+        if v.controller == "open_loop":
+            profile = ({"accel_schedule": [list(q) for q in v.accel_schedule]} if v.accel_schedule is not None
+                       else {"accel_sine": list(v.accel_sine)})
+            return {"limits": limits, **profile}
+        if v.controller == "automaton":
             params = {"automaton": asdict(self.automaton), "vdt": asdict(self.vdt)}
-            if v.schedule is not None:
-                params["speed_schedule"] = [[t, x] for t, x in zip(v.schedule.times_s, v.schedule.speeds_mps)]
-            out.append(wire.VehicleConfig(i, v.id, "automaton", params))
-        return out
+        elif v.controller == "acc":
+            params = {"acc": asdict(self.controllers.acc), "limits": limits}
+        elif v.controller == "cacc":
+            params = {"cacc": asdict(self.controllers.cacc), "acc": asdict(self.controllers.acc), "limits": limits}
+        else:
+            return self.controllers.table(v.controller)
+        if v.schedule is not None:
+            params["speed_schedule"] = [[t, x] for t, x in zip(v.schedule.times_s, v.schedule.speeds_mps)]
+        return params
 
 
 def _types(cls) -> dict:
@@ -198,9 +255,13 @@ def _equilibrium_gap_m(p: AutomatonParams, v_mps: float) -> float:
     return 0.5 * (t.R + t.S) - p.length
 
 
-VEHICLE_KEYS = ("id", "v_mps", "x_m", "gap_m", "equilibrium", "speed_schedule", "agent")
+VEHICLE_KEYS = ("id", "v_mps", "x_m", "gap_m", "equilibrium", "speed_schedule", "accel_schedule", "accel_sine",
+                "controller", "agent")
 AGENTS = ("builtin", "external")
-PLATOON_KEYS = ("n", "x_m", "v_mps", "gap_m", "spacing_m", "equilibrium", "leader_schedule", "id_prefix")
+PLATOON_KEYS = ("n", "x_m", "v_mps", "gap_m", "spacing_m", "equilibrium", "leader_schedule", "id_prefix",
+                "controller", "leader_controller", "leader_accel_schedule", "leader_accel_sine")
+USER_CLASS = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*:[A-Za-z_][A-Za-z0-9_]*")
+"""A user's controller class: ``package.module:Class``."""
 """``[platoon]``: n vehicles behind a leader at x_m, each follower at gap_m (bumper to bumper),
 at spacing_m (front to front) or in the middle of its equilibrium band (the default)."""
 
@@ -218,9 +279,16 @@ def _vehicles(table: dict, p: AutomatonParams) -> tuple[VehicleConfig, ...]:
                "must be an integer >= 1")
         prefix = platoon.get("id_prefix", "v")
         listed = [{"id": f"{prefix}{i + 1}", "v_mps": platoon.get("v_mps", 0.0)} for i in range(n)]
+        if "controller" in platoon:
+            for v in listed:
+                v["controller"] = platoon["controller"]
         listed[0]["x_m"] = platoon.get("x_m", 0.0)
-        if "leader_schedule" in platoon:
-            listed[0]["speed_schedule"] = platoon["leader_schedule"]
+        for key, to in (("leader_schedule", "speed_schedule"), ("leader_controller", "controller"),
+                        ("leader_accel_schedule", "accel_schedule"), ("leader_accel_sine", "accel_sine")):
+            if key in platoon:
+                listed[0][to] = platoon[key]
+        if ("leader_accel_schedule" in platoon or "leader_accel_sine" in platoon) and "leader_controller" not in platoon:
+            listed[0].pop("controller", None)  # (an excited leader drives open loop)
         placed = [k for k in ("gap_m", "spacing_m", "equilibrium") if k in platoon]
         _check(len(placed) <= 1, "platoon", placed, "give at most one of gap_m, spacing_m, equilibrium")
         for v in listed[1:]:
@@ -269,13 +337,54 @@ def _vehicles(table: dict, p: AutomatonParams) -> tuple[VehicleConfig, ...]:
                    f"must be behind the vehicle ahead (<= {ahead.x_m - p.length:g} m)")
         agent = v.get("agent", "builtin")
         _check(agent in AGENTS, f"{key}.agent", agent, f"must be one of {', '.join(AGENTS)}")
-        out.append(VehicleConfig(vid, x, speed, _schedule(f"{key}.speed_schedule", v.get("speed_schedule")), agent))
+        controller, accel_schedule, accel_sine = _controller(key, v, p)
+        out.append(VehicleConfig(vid, x, speed, _schedule(f"{key}.speed_schedule", v.get("speed_schedule")), agent,
+                                 controller, accel_schedule, accel_sine))
     return tuple(out)
+
+
+def _controller(key: str, v: dict, p: AutomatonParams) -> tuple[str, tuple | None, tuple | None]:
+    """(controller name, accel_schedule, accel_sine) of one vehicle table: ``accel_schedule`` or
+    ``accel_sine`` make it ``open_loop``; a user's class must be importable here."""
+    schedule, sine = v.get("accel_schedule"), v.get("accel_sine")
+    name = v.get("controller", "open_loop" if schedule is not None or sine is not None else "automaton")
+    _check(isinstance(name, str) and (name in BUILTIN_CONTROLLERS or USER_CLASS.fullmatch(name) is not None),
+           f"{key}.controller", name, f"must be one of {', '.join(BUILTIN_CONTROLLERS)} or 'package.module:Class'")
+    if name == "open_loop" or schedule is not None or sine is not None:
+        _check(name == "open_loop", f"{key}.controller", name,
+               "a vehicle with accel_schedule or accel_sine drives open loop (controller = 'open_loop')")
+        _check((schedule is None) != (sine is None), key, "accel_schedule / accel_sine",
+               "give exactly one of accel_schedule and accel_sine for an open-loop vehicle")
+        _check("speed_schedule" not in v, f"{key}.speed_schedule", v.get("speed_schedule"),
+               "an open-loop vehicle takes accel_schedule or accel_sine, not a speed schedule")
+        if schedule is not None:
+            ok = isinstance(schedule, list) and schedule and all(
+                isinstance(q, list) and len(q) == 2 and all(_is_finite(x) for x in q) for q in schedule)
+            _check(bool(ok), f"{key}.accel_schedule", schedule, "must be a list of [time_s, accel_mps2] pairs")
+            schedule = tuple((float(t), float(a)) for t, a in schedule)
+        else:
+            _check(isinstance(sine, list) and len(sine) == 2 and all(_is_finite(x) for x in sine) and sine[1] > 0,
+                   f"{key}.accel_sine", sine, "must be [amplitude_mps2, period_s] with period_s > 0")
+            sine = (float(sine[0]), float(sine[1]))
+        try:
+            OpenLoop("check", VehicleLimits(p.a_max, p.v_max), 0.1, accel_schedule=schedule, accel_sine=sine)
+        except ValueError as err:
+            raise ScenarioError(f"{key}.{err}") from None
+    elif name not in BUILTIN_CONTROLLERS:
+        try:
+            user_class(name)
+        except ValueError as err:
+            raise ScenarioError(f"{key}.{err}") from None
+    return name, schedule, sine
+
+
+def _is_finite(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
 SECTIONS = {"run": RunConfig, "road": RoadConfig, "automaton": AutomatonParams, "vdt": VdtParams,
             "beacon": BeaconConfig, "sensing": SensingConfig, "transport": TransportConfig}
-TOP_KEYS = (*SECTIONS, "network", "vehicles", "platoon", "name")
+TOP_KEYS = (*SECTIONS, "vehicle", "controllers", "network", "vehicles", "platoon", "name")
 
 
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
@@ -307,6 +416,8 @@ def from_table(table: dict, name: str = "scenario") -> Scenario:
     except ValueError as err:
         raise ScenarioError(str(err)) from None
     vehicles = _vehicles(table, parts["automaton"])
+    dynamics = build(VehicleDynamics, "vehicle", table.get("vehicle"))
+    controllers = _controllers(table.get("controllers"))
     road = parts["road"]
     if road.kind == "straight":
         _check(vehicles[-1].x_m >= 0 and vehicles[0].x_m <= road.length_m, "road.length_m",
@@ -319,7 +430,12 @@ def from_table(table: dict, name: str = "scenario") -> Scenario:
     resolved = {k: asdict(v) for k, v in parts.items()}
     resolved["network"] = network.to_dict()
     resolved["vehicles"] = [_vehicle_table(v) for v in vehicles]
-    return Scenario(name=name, network=network, vehicles=vehicles, table={"name": name, **resolved}, **parts)
+    if dynamics != VehicleDynamics():  # (a table at its defaults is not written: run ids stay)
+        resolved["vehicle"] = asdict(dynamics)
+    if any(v.controller != "automaton" for v in vehicles) or table.get("controllers"):
+        resolved["controllers"] = {"acc": asdict(controllers.acc), "cacc": asdict(controllers.cacc), **controllers.user}
+    return Scenario(name=name, network=network, vehicles=vehicles, table={"name": name, **resolved},
+                    vehicle=dynamics, controllers=controllers, **parts)
 
 
 def _vehicle_table(v: VehicleConfig) -> dict:
@@ -328,6 +444,12 @@ def _vehicle_table(v: VehicleConfig) -> dict:
         out["speed_schedule"] = [[t, s] for t, s in zip(v.schedule.times_s, v.schedule.speeds_mps)]
     if v.agent != "builtin":
         out["agent"] = v.agent
+    if v.controller != "automaton":
+        out["controller"] = v.controller
+    if v.accel_schedule is not None:
+        out["accel_schedule"] = [list(q) for q in v.accel_schedule]
+    if v.accel_sine is not None:
+        out["accel_sine"] = list(v.accel_sine)
     return out
 
 

@@ -48,6 +48,8 @@ def _vehicle(rows: dict, step_s: float) -> dict:
     err = rows["alpha_t"] - rows["alpha_t_oracle"]
     err = err[np.isfinite(err)]  # (null on rows of controllers without alpha_T)
     age = rows["knowledge_age_s"][np.isfinite(rows["knowledge_age_s"])]
+    degraded = rows["degraded"]
+    known = np.isfinite(degraded)  # (null unless a CACC)
     mode = rows["mode"]
     modes = np.bincount(mode[mode > 0].astype(int), minlength=7)[1:] * step_s  # (null: -1)
     first = float(t[braking[0]]) if braking.size else None
@@ -64,8 +66,11 @@ def _vehicle(rows: dict, step_s: float) -> dict:
         "knowledge_age_max_s": float(age.max()) if age.size else None,
         "min_ttc_s": min_ttc_s(rows["gap_m"], rows["rel_speed_mps"]),
         "max_jerk_mps3": _max_or_none(np.abs(np.diff(a)) / step_s),
+        "max_abs_accel_mps2": float(np.abs(a).max()) if a.size else None,
+        "time_degraded_s": float(degraded[known].sum() * step_s) if known.any() else None,
         "deliveries": int(rows["deliveries"].sum()),
-        "no_knowledge_share": float(np.mean(rows["n_ahead"] <= 0)) if t.size else None,
+        "no_knowledge_share": float(np.mean(n[n >= 0] == 0)) if ((n := rows["n_ahead"]) >= 0).any() else None,
+        "degraded_share": float(np.mean(degraded[known])) if known.any() else None,
     }
 
 
@@ -84,7 +89,7 @@ def _leader_to_tail(kind, source, node, delay_s, hops, n_vehicles: int) -> dict:
 
 def _columns(folder: Path, name: str, columns: list[str] | None = None) -> dict[str, np.ndarray] | None:
     """Trace ``name`` of a results folder as numpy arrays (None if it was never written): floats
-    with NaN for nulls, integers with -1 for nulls, a string column as ``(codes, names)`` with
+    with NaN for nulls, booleans as 1.0/0.0 with NaN for nulls, integers with -1 for nulls, a string column as ``(codes, names)`` with
     code -1 for null (read as Parquet's dictionaries, not as Python objects;
     ``dictionary_encode`` would import pyarrow.compute, 30 ms)."""
     files = results.trace_files(folder, name)
@@ -104,7 +109,7 @@ def _columns(folder: Path, name: str, columns: list[str] | None = None) -> dict[
             out[n] = _codes(chunks[n])
         else:
             kind = schema.field(n).type
-            fill = np.nan if pa.types.is_floating(kind) else (False if kind == pa.bool_() else -1)
+            fill = np.nan if pa.types.is_floating(kind) or kind == pa.bool_() else -1
             parts = [numbers_of(c, fill) for c in chunks[n]]
             out[n] = np.concatenate(parts) if parts else np.zeros(0, kind.to_pandas_dtype())
     return out
@@ -157,13 +162,14 @@ def summarize(out: Path, scenario, collisions: list, wall_s: float, busy_ratio=N
     ``busy_ratio``: per-vehicle channel busy ratios, if the network ran."""
     cols = _columns(out, "vehicles")
     step = scenario.run.step_s
-    per_vehicle, simulated, min_gap = {}, 0.0, None
+    per_vehicle, simulated, min_gap, accel = {}, 0.0, None, {}
     if cols and cols["t_s"].size:
         simulated = float(cols["t_s"].max()) + step
         for vid in [v.id for v in scenario.vehicles]:
             sel = _is(cols["vehicle"], vid)
-            rows = {k: v[sel] for k, v in cols.items() if k != "vehicle"}
+            rows = {k: v[sel] for k, v in cols.items() if not isinstance(v, tuple)}  # (not the strings)
             per_vehicle[vid] = _vehicle(rows, step)
+            accel[vid] = rows["a_mps2"]
         gaps = [v["min_gap_m"] for v in per_vehicle.values() if v["min_gap_m"] is not None]
         min_gap = min(gaps) if gaps else None
     return {
@@ -172,10 +178,22 @@ def summarize(out: Path, scenario, collisions: list, wall_s: float, busy_ratio=N
                              for c in collisions],
         "min_gap_m": min_gap, "simulated_s": simulated,
         "real_time_factor": simulated / wall_s if wall_s > 0 else None,
-        "vehicles": per_vehicle, "network": {
+        "vehicles": per_vehicle, "platoon": string_gains(accel, [v.id for v in scenario.vehicles]),
+        "network": {
             **_network(out, len(scenario.vehicles)),
             **_busy(busy_ratio)},
     }
+
+
+def string_gains(accel: dict[str, np.ndarray], order: list[str]) -> dict:
+    """Amplification of the leader's applied acceleration at the last follower (front to back in
+    ``order``), over the whole run: max |a| ratio (``accel_gain_linf``) and RMS ratio (``accel_gain_l2``)."""
+    lead, last = (accel.get(order[0]), accel.get(order[-1])) if len(order) > 1 else (None, None)
+    if lead is None or last is None or not lead.size or not last.size:
+        return {"accel_gain_linf": None, "accel_gain_l2": None}
+    peak, rms = float(np.abs(lead).max()), float(np.sqrt(np.mean(lead**2)))
+    return {"accel_gain_linf": float(np.abs(last).max()) / peak if peak > 0 else None,
+            "accel_gain_l2": float(np.sqrt(np.mean(last**2))) / rms if rms > 0 else None}
 
 
 def _busy(busy_ratio) -> dict:
@@ -211,11 +229,16 @@ def warnings(result: dict, scenario) -> list[str]:
         out.append(f"{len(collisions)} collision(s): the first at t = {first['t_s']:g} s, "
                    f"{first['collider']} into {first['victim']}")
     per_vehicle = result.get("vehicles") or {}
-    if scenario.vdt.enabled and scenario.beacon.rate_hz > 0:
-        for vid, v in list(per_vehicle.items())[1:]:
+    controllers = {v.id: v.controller for v in scenario.vehicles}
+    for vid, v in list(per_vehicle.items())[1:]:
+        if controllers.get(vid) == "automaton" and scenario.vdt.enabled:
             if v.get("deliveries") == 0:
                 out.append(f"vehicle {vid} has VDT on but received no V2X message in the whole run")
             elif (v.get("no_knowledge_share") or 0.0) > MOSTLY:
                 out.append(f"vehicle {vid} knew of no vehicle ahead younger than vdt.staleness_s = "
                            f"{scenario.vdt.staleness_s:g} s for {100 * v['no_knowledge_share']:.0f} % of the run")
+        elif controllers.get(vid) == "cacc" and (v.get("degraded_share") or 0.0) > MOSTLY:
+            out.append(f"vehicle {vid} (cacc) ran on its ACC fallback for {100 * v['degraded_share']:.0f} % of the "
+                       f"run: its predecessor's reports were older than controllers.cacc.staleness_s = "
+                       f"{scenario.controllers.cacc.staleness_s:g} s")
     return out
