@@ -51,6 +51,8 @@ def _run(args: argparse.Namespace) -> int:
     if args.transport:
         overrides.append(f"transport.kind={args.transport}")
     scenario = sc.load(args.scenario, overrides, seed=args.seed)
+    if args.external:
+        scenario = sc.with_external(scenario, [v for v in args.external.split(",") if v])
     from cosim.orchestrator import run
 
     out = args.out or _default_out(scenario.name)
@@ -127,6 +129,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--quiet", action="store_true", help="no progress bar or summary line")
     run.add_argument("--gui", action="store_true", help="run in sumo-gui (needs a display)")
     run.add_argument("--no-plots", action="store_true", help="skip plots/*.png (draw them later: cosim plot DIR)")
+    run.add_argument("--external", metavar="V1,V2", help="vehicles whose agents someone else starts "
+                     "(the run prints the endpoint and each secret file, and waits for them)")
     run.add_argument("--overwrite", action="store_true",
                      help="replace the results already in --out (never another kind of folder)")
     run.set_defaults(func=_run)

@@ -337,15 +337,16 @@ def _vehicles(table: dict, p: AutomatonParams) -> tuple[VehicleConfig, ...]:
                    f"must be behind the vehicle ahead (<= {ahead.x_m - p.length:g} m)")
         agent = v.get("agent", "builtin")
         _check(agent in AGENTS, f"{key}.agent", agent, f"must be one of {', '.join(AGENTS)}")
-        controller, accel_schedule, accel_sine = _controller(key, v, p)
+        controller, accel_schedule, accel_sine = _controller(key, v, p, agent)
         out.append(VehicleConfig(vid, x, speed, _schedule(f"{key}.speed_schedule", v.get("speed_schedule")), agent,
                                  controller, accel_schedule, accel_sine))
     return tuple(out)
 
 
-def _controller(key: str, v: dict, p: AutomatonParams) -> tuple[str, tuple | None, tuple | None]:
+def _controller(key: str, v: dict, p: AutomatonParams, agent: str) -> tuple[str, tuple | None, tuple | None]:
     """(controller name, accel_schedule, accel_sine) of one vehicle table: ``accel_schedule`` or
-    ``accel_sine`` make it ``open_loop``; a user's class must be importable here."""
+    ``accel_sine`` make it ``open_loop``; a user's class must be importable here unless an
+    external agent (in any language) hosts the vehicle."""
     schedule, sine = v.get("accel_schedule"), v.get("accel_sine")
     name = v.get("controller", "open_loop" if schedule is not None or sine is not None else "automaton")
     _check(isinstance(name, str) and (name in BUILTIN_CONTROLLERS or USER_CLASS.fullmatch(name) is not None),
@@ -370,7 +371,7 @@ def _controller(key: str, v: dict, p: AutomatonParams) -> tuple[str, tuple | Non
             OpenLoop("check", VehicleLimits(p.a_max, p.v_max), 0.1, accel_schedule=schedule, accel_sine=sine)
         except ValueError as err:
             raise ScenarioError(f"{key}.{err}") from None
-    elif name not in BUILTIN_CONTROLLERS:
+    elif name not in BUILTIN_CONTROLLERS and agent == "builtin":
         try:
             user_class(name)
         except ValueError as err:
