@@ -22,7 +22,9 @@ import numpy as np
 from cosim import results, summary
 from cosim import messages as wire
 from cosim.beacons import BeaconClock
+from cosim.host import ControllerError
 from cosim.progress import Progress
+from cosim.replies import ReplyError
 from cosim.provenance import provenance, toml_header
 from cosim.recorder import Recorder, write_json
 from cosim.scenario import Scenario, ScenarioError, to_toml
@@ -103,7 +105,7 @@ class Run:
                 with ExitStack() as stack:
                     self._start(stack, stop)
                     self._loop(stop)
-            except AgentLost as err:
+            except (AgentLost, ReplyError, ControllerError) as err:  # an agent's or a controller's fault
                 self.status, self.error = "failed", str(err)
             except (Interrupted, KeyboardInterrupt):
                 self.status, self.error = "interrupted", "interrupted by the user"

@@ -65,3 +65,17 @@ class JoinLeader:
         out, self.pending = tuple(Outgoing(JOIN_PSID, p, "traffic_efficiency", "AC_BE", relay=False, offset_s=0.02)
                                   for p in self.pending), []
         return Command(0.0, messages=out)
+
+
+class NanAt:
+    """Holds its speed, and commands NaN from step ``params["step"]`` on (a broken controller)."""
+
+    def __init__(self, vehicle_id: str, params: dict, step_s: float) -> None:
+        self.fail_at, self.k = int(params["step"]), 0
+
+    def receive(self, delivery: Received) -> bool:
+        return False
+
+    def step(self, sensing: Sensing) -> Command:
+        self.k += 1
+        return Command(float("nan") if self.k > self.fail_at else 0.0)
