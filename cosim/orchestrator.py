@@ -12,6 +12,7 @@ written after that, and written as ``failed`` with the error if the clean-up its
 from __future__ import annotations
 
 import errno
+import math
 import time
 import uuid
 from contextlib import ExitStack
@@ -173,6 +174,7 @@ class Run:
         app_serials = [0] * len(ids)  # application messages sent per vehicle
         oracle = Oracle(scenario)
         lags = [ActuatorLag(scenario.vehicle.actuator_lag_s, run_cfg.step_s) for _ in ids]
+        newest: list[dict[str, float]] = [{} for _ in ids]  # per vehicle: source -> newest generation time held
         controllers = [v.controller for v in scenario.vehicles]
         arrivals: list[list[Arrival]] = [[] for _ in ids]
         colliding = set()
@@ -191,8 +193,8 @@ class Run:
             next_arrivals = self.link.advance(t, run_cfg.step_s, truth.x_m, truth.v_mps, sends)
             step_collisions = self.sim.step(np.array([lags[r.vehicle].apply(r.u_mps2) for r in replies]))
             after = self.sim.truth()
-            self._pending = (_rows(ids, controllers, truth, after, replies, ticks, alpha_oracle),
-                             _handed(arrivals, t))
+            self._pending = ({"vehicles": _rows(ids, controllers, truth, after, replies, ticks, alpha_oracle),
+                              "aoi": _aoi(ids, truth.t_s, arrivals, newest)}, _handed(arrivals, t))
             pairs = {(c.collider, c.victim) for c in step_collisions}
             self.collisions += [c for c in step_collisions if (c.collider, c.victim) not in colliding]
             colliding = pairs  # SUMO repeats a collision every step while the vehicles overlap
@@ -319,6 +321,23 @@ def _rows(ids, controllers, before, after, replies: list[wire.VehicleReply], tic
         "deliveries": [len(t.deliveries) for t in ticks], "accepted": [r.accepted for r in replies],
         "controller": [controllers[i] for i in index], "degraded": [r.degraded for r in replies],
     }
+
+
+def _aoi(ids: list[str], t_s: float, arrivals: list[list[Arrival]], newest: list[dict[str, float]]) -> dict[str, list]:
+    """Age of information at t_s of every source each vehicle has heard, after this step's
+    hand-over (``newest`` is updated: per vehicle, source -> the newest generation time held)."""
+    out = {"t_s": [], "vehicle": [], "source": [], "aoi_s": []}
+    for i, items in enumerate(arrivals):
+        held = newest[i]
+        for a in items:
+            if isinstance(a.content, wire.StateReport) and a.content.t_gen_s > held.get(a.content.source, -math.inf):
+                held[a.content.source] = a.content.t_gen_s
+        for source, t_gen in held.items():
+            out["t_s"].append(t_s)
+            out["vehicle"].append(ids[i])
+            out["source"].append(source)
+            out["aoi_s"].append(t_s - t_gen)
+    return out
 
 
 def _handed(arrivals: list[list[Arrival]], t_s: float) -> dict[str, list]:

@@ -31,9 +31,6 @@ VEHICLE_SCHEMA = pa.schema([
 ])
 """One row per vehicle and step: state at t_s (SUMO), the command held over [t_s, t_s + step)
 (u as commanded, a as SUMO applied it), what the controller used, the V2X deliveries it got."""
-_OPTIONAL = frozenset(("mode", "alpha_t", "alpha_t_oracle", "v_n", "n_ahead", "knowledge_age_s", "guarded",
-                       "degraded"))
-"""Vehicle columns that a controller may leave out (None in its rows)."""
 
 HANDED_OVER = "handed_over"
 """Extra kind in messages.parquet: a delivered message handed to the controller at a step."""
@@ -50,32 +47,66 @@ def message_schema() -> pa.Schema:
                                ("sender_vehicle", pa.string())])
 
 
+AOI_SCHEMA = pa.schema([("t_s", pa.float64()), ("vehicle", pa.string()), ("source", pa.string()),
+                        ("aoi_s", pa.float64())])
+"""Age of information, one row per step, vehicle and source it has heard: t_s minus the generation
+time of the newest report from ``source`` that ``vehicle`` holds at t_s (s)."""
+
+
+class _Table:
+    """The rows of one trace gathered between two parts; None (or NaN) is a null."""
+
+    def __init__(self, writer: PartWriter) -> None:
+        self.writer = writer
+        self.rows: dict[str, list] = {f.name: [] for f in writer.schema}
+
+    def add(self, rows: dict[str, list]) -> None:
+        for k, v in rows.items():
+            self.rows[k].extend(v)
+
+    def flush(self) -> None:
+        rows, self.rows = self.rows, {k: [] for k in self.rows}
+        out = {}
+        for f in self.writer.schema:
+            if f.type == pa.string():
+                out[f.name] = strings(rows[f.name])
+            elif pa.types.is_floating(f.type):
+                out[f.name] = numbers_array(np.array(rows[f.name], dtype=float), f.type)
+            else:
+                out[f.name] = optional_array(rows[f.name], f.type)
+        self.writer.write(out)
+
+    def close(self, merge: bool) -> None:
+        self.writer.close(merge)
+
+
 class Recorder:
-    """Writes one run's vehicle and message traces into ``out``; ``names[i]`` is the id of
-    network node i (``name_node`` adds nodes that appear later)."""
+    """Writes one run's traces into ``out``: vehicles, messages (the network's trace and the
+    hand-overs), aoi; ``names[i]`` is the id of network node i (``name_node`` adds nodes that
+    appear later)."""
 
     def __init__(self, out: Path, names: list[str], trace: Trace, step_s: float) -> None:
         self.out, self.trace = Path(out), trace
         self.names: list[str] = list(names)
-        self._index = {vid: i for i, vid in enumerate(self.names)}
-        self.vehicles = PartWriter(self.out, "vehicles", VEHICLE_SCHEMA)
+        self.tables = {"vehicles": _Table(PartWriter(self.out, "vehicles", VEHICLE_SCHEMA)),
+                       "aoi": _Table(PartWriter(self.out, "aoi", AOI_SCHEMA))}
         self.messages = PartWriter(self.out, "messages", message_schema())
         self.flush_steps = max(1, int(FLUSH_EVERY_S / step_s + 1e-9))
-        self._rows: dict[str, list] = {f.name: [] for f in VEHICLE_SCHEMA}
         self._handed: dict[str, list] = {c: [] for c in ("time_s", "node", "source", "serial", "delay_s")}
         self._steps = 0
+        self.closed = False
 
     def name_node(self, node: int, vehicle_id: str) -> None:
         """Network node ``node`` (the next index) is ``vehicle_id``."""
         if node != len(self.names):
             raise ValueError(f"node {node}: nodes are named in order, the next is {len(self.names)}")
         self.names.append(vehicle_id)
-        self._index[vehicle_id] = node
 
-    def step(self, rows: dict[str, list], handed: dict[str, list]) -> None:
-        """Add one step's vehicle rows and handed-over deliveries; a part every ``flush_steps``."""
-        for k, v in rows.items():
-            self._rows[k].extend(v)
+    def step(self, rows: dict[str, dict[str, list]], handed: dict[str, list]) -> None:
+        """Add one step's rows of each table (``rows["vehicles"]``, ...) and its handed-over
+        deliveries; a part of every trace each ``flush_steps`` steps."""
+        for name, table_rows in rows.items():
+            self.tables[name].add(table_rows)
         for k, v in handed.items():
             self._handed[k].extend(v)
         self._steps += 1
@@ -96,19 +127,8 @@ class Recorder:
 
     def flush(self) -> None:
         """Write the rows gathered since the last flush as one part of each trace."""
-        rows, self._rows = self._rows, {k: [] for k in self._rows}
-        names = strings(self.names)
-        out = {}
-        for f in VEHICLE_SCHEMA:
-            if f.name == "vehicle":
-                out[f.name] = names_at(names, [self._index[v] for v in rows["vehicle"]])
-            elif f.type == pa.string():
-                out[f.name] = strings(rows[f.name])
-            elif f.name in _OPTIONAL:
-                out[f.name] = optional_array(rows[f.name], f.type)
-            else:
-                out[f.name] = numbers_array(rows[f.name], f.type)
-        self.vehicles.write(out)
+        for table in self.tables.values():
+            table.flush()
         trace, handed = self.trace.drain(), self._handed_columns()
         data = {c: np.concatenate([trace[c], handed[c]]) for c in TRACE_COLUMNS}
         order = np.argsort(data["time_s"], kind="stable")
@@ -117,18 +137,22 @@ class Recorder:
                for f in self.messages.schema if f.type != pa.string()}
         msg["kind"] = names_at(_KIND_NAMES, data["kind"])
         msg["reason"] = names_at(_REASON_NAMES, np.where(data["reason"] == 0, -1, data["reason"]))
+        names = strings(self.names)
         for col, name in (("node", "vehicle"), ("source", "source_vehicle"), ("sender", "sender_vehicle")):
             msg[name] = names_at(names, data[col])
         self.messages.write(msg)
 
     def close(self, merge: bool = True) -> None:
         """Flush what is left; with ``merge``, each trace becomes one Parquet file (safe twice)."""
-        if not self.vehicles.closed:
-            try:
-                self.flush()
-            finally:
-                self.vehicles.close(merge)
-                self.messages.close(merge)
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            self.flush()
+        finally:
+            for table in self.tables.values():
+                table.close(merge)
+            self.messages.close(merge)
 
 
 def write_json(path: Path, data: dict) -> None:

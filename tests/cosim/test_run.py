@@ -173,3 +173,18 @@ def test_gui_without_a_display_is_a_clear_error(tmp_path, monkeypatch, capsys):
     monkeypatch.delenv("DISPLAY", raising=False)
     assert main(["run", "paper", "--gui", "--quiet", "--out", str(tmp_path / "g")]) == 2
     assert "--gui" in capsys.readouterr().err
+
+
+def test_age_of_information_is_the_age_of_the_newest_report_held(tmp_path):
+    summary = run(sc.load("paper", ["run.duration_s=5", "transport.kind=inproc"]), tmp_path, quiet=True)
+    assert summary["status"] == "ok"
+    aoi = pq.read_table(tmp_path / "aoi.parquet").to_pydict()
+    m = pq.read_table(tmp_path / "messages.parquet").to_pydict()
+    handed = [(t, d) for k, t, d, v, s in zip(m["kind"], m["time_s"], m["delay_s"], m["vehicle"], m["source_vehicle"])
+              if k == "handed_over" and v == "v5" and s == "v1"]
+    assert handed, "v5 heard nothing of v1"
+    rows = [(t, a) for t, v, s, a in zip(aoi["t_s"], aoi["vehicle"], aoi["source"], aoi["aoi_s"]) if v == "v5" and s == "v1"]
+    assert len(rows) == len({round(t, 6) for t, _ in rows}) > 30  # one row per step once heard
+    for t, a in rows:
+        newest = max(th - d for th, d in handed if th <= t + 1e-9)  # generation time of the newest report held
+        assert abs(a - (t - newest)) < 1e-9 and a >= 0
