@@ -114,8 +114,15 @@ class _Version(argparse.Action):
         parser.exit()
 
 
+class _Parser(argparse.ArgumentParser):
+    """Usage errors as one line (``cosim: error: ...``) and exit status 2, like every bad input."""
+
+    def error(self, message: str):
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="cosim", description=__doc__)
+    parser = _Parser(prog="cosim", description=__doc__)
     parser.add_argument("--version", action=_Version, help="print the versions of cosim and its parts, then exit")
     sub = parser.add_subparsers(dest="command", required=True)
 

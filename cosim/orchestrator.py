@@ -130,7 +130,10 @@ class Run:
     def _prepare(self) -> None:
         """The folder, the resolved scenario (with the provenance as a comment header) and a
         ``running`` summary naming this process; ResultsError if ``out`` cannot take the run."""
-        self._made_folder = not self.out.exists()
+        made = self.out.absolute()
+        while not made.parent.exists():
+            made = made.parent
+        self._made_folder = None if self.out.exists() else made  # the top folder this run creates
         results.prepare_folder(self.out, self.overwrite)
         (self.out / "config.toml").write_text(toml_header(self.provenance) + to_toml(self.scenario.table))
         write_json(self.out / "summary.json", {**self.base, "status": "running", **results.owner(),
@@ -141,8 +144,8 @@ class Run:
         """Remove what this run wrote into its folder (and the folder if the run made it)."""
         import shutil
 
-        if self._made_folder:
-            shutil.rmtree(self.out, ignore_errors=True)
+        if self._made_folder is not None:
+            shutil.rmtree(self._made_folder, ignore_errors=True)
         else:
             for item in list(self.out.iterdir()):
                 shutil.rmtree(item, ignore_errors=True) if item.is_dir() else item.unlink(missing_ok=True)

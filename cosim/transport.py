@@ -230,7 +230,11 @@ class ZenohTransport(_Lockstep):
         self._secrets_dir = Path(tempfile.mkdtemp(prefix="cosim-secrets-"))  # (mode 0700)
         if self._endpoint:
             mode, password = "client", ""
-            self._session = zenoh.open(bus.zenoh_config(None, [self._endpoint], mode=mode))
+            try:
+                self._session = zenoh.open(bus.zenoh_config(None, [self._endpoint], mode=mode))
+            except zenoh.ZError as err:
+                raise ValueError(f"transport.endpoint = {self._endpoint!r}: no zenoh router answers there "
+                                 f"({str(err).split(' at ')[0]})") from None
             self.endpoint = self._endpoint
         else:
             mode = "peer"
