@@ -542,6 +542,30 @@ def load(source: str | Path, overrides: list[str] = (), seed: int | None = None)
     return from_table(table, name)
 
 
+ADDED_DEFAULTS = {("transport", "join_timeout_s"): 60.0}
+"""Keys added to the resolved table after the first trace schema, with the default that reproduces
+the behaviour from before they existed: ``identity_toml`` leaves them out at that default, so a
+sweep's run ids (hashes of the identity) do not change because keys were added."""
+PATH_KEYS = ("config_file", "net_file", "route_files", "additional_files")
+"""Keys of ``[road]`` that name input files (absolute in a resolved table, each beside ``<key>_sha256``)."""
+
+
+def identity_toml(table: dict) -> str:
+    """The TOML that identifies a resolved scenario: ``to_toml`` of ``table`` without the keys of
+    ADDED_DEFAULTS at their defaults, and with input files named by content (their sha256), not
+    by path (so the same inputs in another folder are the same run)."""
+    out = {k: dict(v) if isinstance(v, dict) else v for k, v in table.items()}
+    for (section, key), default in ADDED_DEFAULTS.items():
+        if isinstance(out.get(section), dict) and out[section].get(key) == default:
+            del out[section][key]
+    road = out.get("road")
+    if isinstance(road, dict):
+        for key in PATH_KEYS:
+            if key in road:
+                road[key] = road.pop(f"{key}_sha256", None)
+    return to_toml(out)
+
+
 def to_toml(table: dict) -> str:
     """TOML text of a resolved scenario table (scalars, lists, tables, arrays of tables)."""
     lines: list[str] = []

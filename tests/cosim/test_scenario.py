@@ -93,3 +93,14 @@ def test_a_builtin_name_beside_a_folder_of_that_name_is_the_builtin(tmp_path, mo
     (tmp_path / "runs.toml").mkdir()
     with pytest.raises(sc.ScenarioError, match="is a folder, expected a TOML file"):
         sc.load("runs.toml")
+
+
+def test_identity_of_the_builtins_is_what_it_was_before_keys_were_added():
+    """Run ids of existing sweeps stay: the sha256 of each built-in's identity (made by the
+    code at commit bf3a363, before any key was added, as sha256 of its resolved TOML)."""
+    import hashlib
+
+    before = {"paper": "6fc998f6d33643bc", "relay_line": "96b9f2603109003f", "emergency_stop": "acabd9f9894a404d",
+              "long_road": "8483c5cf7196704a"}
+    for name, digest in before.items():
+        assert hashlib.sha256(sc.identity_toml(sc.load(name).table).encode()).hexdigest()[:16] == digest, name
