@@ -42,7 +42,7 @@ def test_overrides_and_seed():
     ("run.step_s=0", "run.step_s = 0.0: must be in (0, 1] s"),
     ("run.seed=1.5", "run.seed = 1.5: must be an integer"),
     ("vdt.enabled=3", "vdt.enabled = 3: must be true or false"),
-    ("road.kind=loop", "road.kind = 'loop': must be 'straight' or 'ring'"),
+    ("road.kind=loop", "road.kind = 'loop': must be one of 'straight', 'ring', 'highway', 'grid', 'sumo'"),
     ("road.length_m=100", "road.length_m = 100.0: the vehicles span"),
     ("network.radio.tx_power_dbm=99", "network.radio.tx_power_dbm = 99"),
     ("beacon.rate_hz=-1", "beacon.rate_hz = -1.0 violates must be in [0, 1000] Hz"),

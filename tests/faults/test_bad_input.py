@@ -42,7 +42,9 @@ CASES = {
         lambda p: ["run", *PAPER_SHORT[:3], "--set", 'transport.endpoint="tcp/127.0.0.1:1"'],
         "no zenoh router answers there"),
     "a million vehicles": (
-        lambda p: ["run", "relay_line", "--set", "platoon.n=1000000"], "road.length_m"),
+        lambda p: ["run", "relay_line", "--set", "platoon.n=1000000"], "platoon.n = 1000000"),
+    "a hundred thousand vehicles on a short road": (
+        lambda p: ["run", "relay_line", "--set", "platoon.n=100000"], "road.length_m"),
     "non-finite distances": (lambda p: ["netexp", "pdr", "--config", scenario_file(p, ""), "--distances", "nan,inf",
                                         "--out", "x"], "finite distances"),
     "infinite timeout": (lambda p: ["run", *PAPER_SHORT, "--set", "transport.reply_timeout_s=inf"],
