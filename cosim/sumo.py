@@ -1,84 +1,101 @@
-"""SUMO adapter: one single-lane road, vehicles driven only by commanded accelerations.
+"""SUMO adapter: roads and the user's SUMO files, controlled vehicles driven by commanded
+accelerations, SUMO-driven background traffic. The only module of cosim that talks to SUMO.
 
 SUMO runs in-process through libsumo (one simulation per process at a time), or in sumo-gui through
 TraCI with ``gui=True``. Integration is SUMO's ballistic method (``--step-method.ballistic``): over a
-step of length dt a command u moves a vehicle with the constant acceleration a = (v' - v) / dt,
+step of length dt an applied acceleration a moves a controlled vehicle with
 
-    v' = clip(v + u dt, 0, v_max),    x' = x + (v + v') dt / 2,
+    v' = clip(v + a dt, 0, v_max),    x' = x + (v + v') dt / 2,
 
-the exact solution of x'' = a over the step. a equals u unless the speed limits cut it (a vehicle
-stops, never reverses, and never exceeds v_max). SUMO's default Euler update (x' = x + v' dt) would
-add an error of u dt^2 / 2 per step. The speed is imposed with ``vehicle.setSpeed`` under speed mode 0;
-measured on SUMO 1.28, setSpeed and setAcceleration give the same v', a and x' bit for bit, and
-neither clips at the vType's maxSpeed, so the adapter clips.
+the exact solution of x'' = a over the step (SUMO's default Euler update, x' = x + v' dt, would add
+an error of a dt^2 / 2 per step). The speed is imposed with ``vehicle.setSpeed`` under speed mode 0,
+so SUMO never overrides it (it ignores right of way, signals and the vehicle ahead); measured on
+SUMO 1.28, setSpeed and setAcceleration give the same v', a and x' bit for bit, and neither clips
+at the vType's maxSpeed, so the adapter clips.
 
-Positions x_m are front-bumper positions in metres from the road's start; on the ring they are
-unwrapped (start position plus SUMO's odometer), so they keep increasing across laps.
+Positions: ``x_m`` is the distance along a vehicle's route from the start of its first edge
+(front bumper), i.e. its departure position plus SUMO's odometer; on the built-in straight road,
+ring and highway it is the position along the road (unwrapped on the ring: it keeps increasing
+across laps). Vehicles on the same route share that frame (``frames``). ``pos_x_m, pos_y_m`` are
+SUMO's Cartesian front-bumper position at the lane centre, ``heading_deg`` SUMO's angle (0 = north,
+clockwise).
 
-The road network (netconvert, 0.1 s) is built once per road and kept in the user cache,
-``$XDG_CACHE_HOME/v2x-cosim/sumo-net`` (default ``~/.cache``), under a hash of netconvert's input
-files, options and binary; every run folder gets its own copy.
+Sensing: the vehicle ahead is SUMO's ``vehicle.getLeader(id, sensing_range_m)`` (lane- and
+route-aware, background vehicles included) with the follower's minGap added back: the gap is
+bumper to bumper (own front to the leader's rear); beyond sensing_range_m there is no leader.
+
+Teleports: controlled vehicles have ``timeToTeleport="-1"`` in their vType (never teleported for
+waiting); background vehicles follow SUMO's ``--time-to-teleport`` (default 300 s, or the user's
+configuration). Lane changes: ``lane_change = "off"`` sets lane-change mode 0 (the vehicle never
+changes lane), ``"sumo"`` keeps SUMO's default mode (1621), so SUMO's lane-change model moves it.
 """
-
 from __future__ import annotations
 
-import hashlib
+import ctypes
+import ctypes.util
 import math
 import os
-import shutil
-import subprocess
-import xml.etree.ElementTree as ET
-from contextlib import redirect_stdout
+import sys
+import tempfile
+from collections.abc import Iterable, Sequence
+from contextlib import contextmanager, redirect_stdout
 from dataclasses import dataclass
 from io import StringIO
 from pathlib import Path
 
 import numpy as np
 
+from cosim import roads
+from cosim.roads import RING_EDGES, Layout
+from cosim.sumo_files import Demand, InputError, Network, read_config, read_demand, read_network, write_xml
+from cosim.sumo_inputs import BUILT_IN, Road, Traffic, VehicleStart, VehicleType, VTypeShare
+from cosim.sumo_traffic import MIX, Occupied, random_trips, vtype_entries, write_road_traffic
+
 with redirect_stdout(StringIO()):  # libsumo prints a pyarrow version warning on import
     import libsumo
+from traci import constants as tc
 
-ROADS = ("straight", "ring")
+__all__ = ["Collision", "Events", "InputError", "Road", "Simulation", "Snapshot", "SumoSim", "Tracked",
+           "Traffic", "Truth", "VehicleStart", "VehicleType", "VTypeShare"]
+
 COLLISION_ACTIONS = ("warn", "teleport", "remove")
-RING_EDGES = 4  # the ring is this many equal edges (netconvert rejects an edge from a node to itself)
-NETCONVERT_OPTIONS = ("--no-internal-links", "--no-turnarounds", "--no-warnings")
-
-
-@dataclass(frozen=True)
-class VehicleType:
-    """Vehicle type shared by all vehicles: length and min gap in m, a_max in m/s^2, v_max in m/s."""
-
-    length_m: float
-    min_gap_m: float
-    a_max_mps2: float
-    v_max_mps: float
-
-
-@dataclass(frozen=True)
-class VehicleStart:
-    """Initial state: front-bumper position along the road from its start (m) and speed (m/s)."""
-
-    id: str
-    x_m: float
-    v_mps: float
+RING_LAPS = 2  # a ring vehicle's route runs this many laps ahead, so getLeader sees round the ring
+VTYPE = "automaton"
+LANE_CHANGE_MODE = {"off": 0}  # "sumo": SUMO's default mode is left alone
+CONTROLLED_VARS = (tc.VAR_SPEED, tc.VAR_ACCELERATION, tc.VAR_DISTANCE, tc.VAR_LANE_INDEX, tc.VAR_ROAD_ID,
+                   tc.VAR_LANEPOSITION, tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_LEADER)
+TRACKED_VARS = (tc.VAR_SPEED, tc.VAR_DISTANCE, tc.VAR_LANE_INDEX, tc.VAR_ROAD_ID, tc.VAR_LANEPOSITION,
+                tc.VAR_POSITION, tc.VAR_ANGLE)
+OPTIONS = ("--step-method.ballistic", "true", "--collision.mingap-factor", "0", "--no-step-log",
+           "--no-warnings", "--duration-log.disable", "--xml-validation", "never",
+           "--xml-validation.net", "never", "--xml-validation.routes", "never")
 
 
 @dataclass(frozen=True)
 class Truth:
-    """Ground truth at t_s (s); arrays in the order of SumoSim.ids, NaN for a vehicle not on the road.
+    """State of the controlled vehicles at t_s (s), arrays in the order of ``Simulation.ids``.
 
-    a_mps2 is the acceleration SUMO applied in the last step; gap_m the bumper-to-bumper distance
-    (own front to the rear of the vehicle ahead, m) and rel_speed_mps the speed of the vehicle ahead
-    minus own (m/s), NaN without a vehicle ahead; ahead the id of that vehicle.
+    present: on the road now (departed, not arrived, not teleporting); for absent vehicles the floats
+    are NaN, lane -1, edge and leader None. a_mps2: acceleration SUMO applied over the last step.
+    gap_m: bumper-to-bumper distance to the vehicle ahead (own front to its rear, m), rel_speed_mps:
+    its speed minus own (m/s), leader: its id; NaN/None without a vehicle ahead within the sensing
+    range. lane: SUMO lane index (0 = rightmost), edge: SUMO edge id (``:``-prefixed inside a
+    junction).
     """
 
     t_s: float
+    present: np.ndarray
     x_m: np.ndarray
     v_mps: np.ndarray
     a_mps2: np.ndarray
     gap_m: np.ndarray
     rel_speed_mps: np.ndarray
-    ahead: list[str | None]
+    leader: list[str | None]
+    lane: np.ndarray
+    edge: list[str | None]
+    pos_x_m: np.ndarray
+    pos_y_m: np.ndarray
+    heading_deg: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -91,271 +108,723 @@ class Collision:
     kind: str
 
 
-class SumoSim:
-    """One road with vehicles in SUMO; ``step`` applies one acceleration command per vehicle.
+@dataclass(frozen=True)
+class Events:
+    """What happened in the step that ended at t_s (s): controlled vehicles that appeared, arrived
+    (left the simulation: route end, end of the road, or removed after a collision) or started a
+    teleport; collisions that began (an overlap that lasts is reported once); background vehicles
+    that departed and arrived."""
 
-    road "straight" is one lane of length_m (a vehicle leaves the road when its front passes the
-    end); "ring" a closed one-lane loop of circumference length_m. The network and the vehicle files
-    are written into run_dir. step_s (s) is SUMO's step length, a multiple of 1 ms. collision_action
-    is SUMO's ``--collision.action``: "warn" keeps the vehicles going, "teleport" and "remove" take
-    the collider (and for "remove" the victim) off the road; only a physical overlap is a collision.
+    t_s: float
+    departed: list[str]
+    arrived: list[str]
+    teleported: list[str]
+    collisions: list[Collision]
+    background_departed: list[str]
+    background_arrived: list[str]
+
+
+@dataclass(frozen=True)
+class Tracked:
+    """The tracked background vehicles present at t_s (s), in the order they were tracked: SUMO's
+    Cartesian front-bumper position (m), heading (deg, 0 = north, clockwise), speed (m/s), edge,
+    lane index, position on the lane (m) and x_m (along the vehicle's own route, m)."""
+
+    t_s: float
+    ids: list[str]
+    pos_x_m: np.ndarray
+    pos_y_m: np.ndarray
+    heading_deg: np.ndarray
+    v_mps: np.ndarray
+    edge: list[str]
+    lane: np.ndarray
+    lane_pos_m: np.ndarray
+    x_m: np.ndarray
+
+
+@dataclass(frozen=True)
+class Snapshot:
+    """Every background vehicle present at t_s (s): the columns of the traffic table."""
+
+    t_s: float
+    vehicle: list[str]
+    vtype: list[str]
+    edge: list[str]
+    lane: np.ndarray
+    x_m: np.ndarray
+    pos_x_m: np.ndarray
+    pos_y_m: np.ndarray
+    v_mps: np.ndarray
+    a_mps2: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Placement:
+    """A controlled vehicle resolved on the network: its route, departure edge (index into the
+    route), lane, position on that edge (m), x_m at departure and its frame's key."""
+
+    start: VehicleStart
+    route: tuple[str, ...]
+    edge_index: int
+    lane: int
+    pos_m: float
+    x0_m: float
+    frame: tuple
+
+
+class Simulation:
+    """A SUMO simulation with controlled vehicles (commanded accelerations) and background traffic.
+
+    road: the network (``Road``); vtype: the controlled vehicles' type; vehicles: the controlled
+    vehicles (``ids`` keeps their order); step_s: SUMO's step (s, a multiple of 1 ms); seed: SUMO's
+    seed (drawn vehicle types, speed factors, random trips); traffic: generated background traffic;
+    sensing_range_m: how far the vehicle ahead is sensed (m); gui: run in sumo-gui (checks the display
+    first); collision_action: SUMO's ``--collision.action`` ("warn" keeps the vehicles going,
+    "teleport" and "remove" take the collider, for "remove" also the victim, off the road; only a
+    physical overlap is a collision). The generated inputs are written into run_dir.
+
+    Constructing it loads SUMO and runs its first step, in which the vehicles departing at t = 0
+    appear: ``truth()`` is then the state at t = 0. Bad input is an ``InputError`` (a ValueError).
     """
 
     _open = False  # libsumo holds one simulation per process
 
-    def __init__(self, run_dir: Path, road: str, length_m: float, vtype: VehicleType,
-                 vehicles: list[VehicleStart], step_s: float, seed: int = 0,
-                 gui: bool = False, collision_action: str = "warn"):
-        _validate(road, length_m, vtype, vehicles, step_s, seed, collision_action)
-        if gui and not os.environ.get("DISPLAY"):
-            raise ValueError("gui=True (--gui) needs a display, but DISPLAY is not set; run without --gui")
-        if SumoSim._open:
-            raise RuntimeError("a SumoSim is already open in this process; libsumo runs one at a time")
+    def __init__(self, run_dir: Path, road: Road, vtype: VehicleType, vehicles: Sequence[VehicleStart],
+                 step_s: float, *, seed: int = 0, traffic: Traffic | None = None,
+                 sensing_range_m: float = 500.0, gui: bool = False, collision_action: str = "warn"):
+        traffic = traffic or Traffic()
+        _check(road, vtype, vehicles, step_s, seed, traffic, sensing_range_m, collision_action)
+        if gui:
+            _check_display()
+        if Simulation._open:
+            raise RuntimeError("a SUMO simulation is already open in this process; libsumo runs one at a time")
         self.ids = [v.id for v in vehicles]
-        self._road, self._length_m, self._step_s = road, float(length_m), float(step_s)
-        self._vtype = vtype
-        self._x0 = np.array([v.x_m for v in vehicles], dtype=float)
+        self._index = {vid: i for i, vid in enumerate(self.ids)}
+        self._vtype, self._step_s, self._range = vtype, float(step_s), float(sensing_range_m)
+        self._api = None
         run_dir = Path(run_dir)
         run_dir.mkdir(parents=True, exist_ok=True)
-        net, add, rou = _write_inputs(run_dir, road, self._length_m, vtype, vehicles, self._step_s)
-        if gui:
-            import traci
-        self._api = traci if gui else libsumo
-        cmd = [_binary("sumo-gui") if gui else "sumo", "-n", str(net), "-a", str(add), "-r", str(rou),
-               "--step-length", f"{step_s:.3f}", "--step-method.ballistic", "true", "--seed", str(seed),
-               "--collision.action", collision_action, "--collision.mingap-factor", "0",
-               "--time-to-teleport", "-1", "--no-step-log", "--no-warnings", "--duration-log.disable"]
-        if gui:
-            cmd += ["--start", "--quit-on-end"]
-        self._api.start(cmd)  # on failure there is nothing to close
-        SumoSim._open = True
+        files = _Inputs(run_dir, road, vtype, traffic)
+        self._net, self._layout = files.net, files.layout
+        self._placements = [files.place(v) for v in vehicles]
+        _check_overlaps(self._placements, self._layout, vtype)
+        keys: dict[tuple, int] = {}
+        self.frames = [keys.setdefault(p.frame, len(keys)) for p in self._placements]
+        """Frame id per controlled vehicle: vehicles with the same id measure x_m along one route."""
+        cmd = files.command(self._placements, traffic, step_s, seed, collision_action, gui)
+        self._begin_s = files.begin_s
+        self._start(cmd, gui, run_dir)
         try:
-            self._api.simulationStep()  # SUMO inserts vehicles during a step: that step is t = 0
-            self._t0 = self._api.simulation.getTime()
-            for vid in self.ids:
-                self._api.vehicle.setSpeedMode(vid, 0)
-            self._truth = self._read()
-            self._check_start(vehicles)
+            self._init_state()
         except BaseException:
             self.close()
             raise
 
+    # ---------------------------------------------------------------- start and step
+
+    def _start(self, cmd: list[str], gui: bool, run_dir: Path) -> None:
+        if gui:
+            import traci
+            self._api = traci
+        else:
+            self._api = libsumo
+        error = None
+        with _captured() as out, open(os.devnull, "w") as devnull:
+            try:
+                if gui:
+                    traci.start(cmd, numRetries=20, stdout=devnull)
+                else:
+                    libsumo.start(cmd)
+            except Exception as err:  # noqa: BLE001 - SUMO's message, as one line
+                error = err
+        if error is not None:
+            self._api = None
+            raise InputError(f"road: SUMO could not load the inputs: {_one_line(error, out)}") from None
+        Simulation._open = True
+
+    def _init_state(self) -> None:
+        api = self._api
+        self._leader_param = {tc.VAR_LEADER: self._range} if api is libsumo else {tc.VAR_LEADER: ("d", self._range)}
+        if abs(api.simulation.getTime() - self._begin_s) > 1e-9:
+            raise RuntimeError(f"SUMO began at {api.simulation.getTime()} s, not at {self._begin_s} s")
+        n = len(self.ids)
+        self._departed = np.zeros(n, dtype=bool)
+        self._x0 = np.array([p.x0_m for p in self._placements])
+        self._depart_s = np.array([p.start.depart_s for p in self._placements])
+        self._colliding: set[tuple[str, str]] = set()
+        self._tracked: dict[str, None] = {}  # an ordered set
+        self._bg_x0: dict[str, float] = {}
+        self._offsets_cache: dict[tuple[str, ...], np.ndarray] = {}
+        self._starts_cache: dict[int, dict[str, float]] = {}
+        self._colours: dict[str, tuple] = {}
+        self._t0 = None
+        self._advance()
+
     def truth(self) -> Truth:
-        """Ground truth now."""
+        """State of the controlled vehicles now."""
         return self._truth
 
-    def step(self, accel_mps2: np.ndarray) -> list[Collision]:
-        """Apply one commanded acceleration per vehicle (m/s^2, order of ids) for one step and advance
-        SUMO by step_s; returns the collisions SUMO detected in that step. Commands for vehicles not on
-        the road are ignored."""
+    @property
+    def events(self) -> Events:
+        """What happened in the last step (after construction: the vehicles that appeared at t = 0)."""
+        return self._events
+
+    def step(self, accel_mps2: np.ndarray) -> Events:
+        """Apply one acceleration per controlled vehicle (m/s^2, order of ids; values for absent
+        vehicles are ignored) over one step, advance SUMO by step_s; what happened in that step."""
         u = np.asarray(accel_mps2, dtype=float)
-        if u.shape != (len(self.ids),) or not np.all(np.isfinite(u)):
-            raise ValueError(f"accel_mps2: need {len(self.ids)} finite values (one per vehicle), "
-                             f"got shape {u.shape}")
+        present = self._truth.present
+        if u.shape != (len(self.ids),) or not np.all(np.isfinite(u[present])):
+            raise ValueError(f"accel_mps2: need {len(self.ids)} values (one per vehicle, finite for the "
+                             f"{int(present.sum())} present ones), got shape {u.shape}")
         v_new = np.clip(self._truth.v_mps + u * self._step_s, 0.0, self._vtype.v_max_mps)
-        for vid, v in zip(self.ids, v_new.tolist()):
-            if not math.isnan(v):
-                self._api.vehicle.setSpeed(vid, v)
-        self._api.simulationStep()
-        self._truth = self._read()
-        return [Collision(self._truth.t_s, c.collider, c.victim, c.type)
-                for c in self._api.simulation.getCollisions()]
+        set_speed = self._api.vehicle.setSpeed
+        for i in np.flatnonzero(present).tolist():
+            set_speed(self.ids[i], float(v_new[i]))
+        self._advance()
+        return self._events
+
+    def _advance(self) -> None:
+        """One SUMO step, then read what it did."""
+        api = self._api
+        try:
+            api.simulationStep()
+        except Exception as err:  # noqa: BLE001 - SUMO's message, as one line
+            raise InputError(f"road: SUMO failed at t = {self._now():g} s: {_one_line(err, [])}") from None
+        if self._t0 is None:  # SUMO inserts the first vehicles during this step: it ends at t = 0
+            self._t0 = api.simulation.getTime()
+        t = round(api.simulation.getTime() - self._t0, 6)
+        sim = api.simulation
+        departed, arrived = sim.getDepartedIDList(), sim.getArrivedIDList()
+        index = self._index
+        mine = [v for v in departed if v in index]
+        for vid in mine:
+            self._on_depart(vid)
+        bg_departed = [v for v in departed if v not in index]
+        for vid in bg_departed:
+            self._bg_x0[vid] = self._bg_start(vid)
+        bg_arrived = [v for v in arrived if v not in index]
+        for vid in bg_arrived:
+            self._bg_x0.pop(vid, None)
+            self._tracked.pop(vid, None)
+        collisions, pairs = [], set()
+        for c in sim.getCollisions():
+            pairs.add((c.collider, c.victim))
+            if (c.collider, c.victim) not in self._colliding:
+                collisions.append(Collision(t, c.collider, c.victim, c.type))
+        self._colliding = pairs  # SUMO repeats a collision every step while the vehicles overlap
+        self._results = api.vehicle.getAllSubscriptionResults()
+        self._starts_cache.clear()
+        self._truth = self._read(t)
+        for vid in mine:
+            self._check_inserted(vid, t)
+        late = np.flatnonzero(~self._departed & (self._depart_s <= t + 1e-9))
+        if len(late):
+            p = self._placements[late[0]]
+            raise InputError(f"vehicles: {p.start.id!r}: SUMO did not insert it at t = {p.start.depart_s:g} s "
+                             f"on lane {p.lane} of edge {p.route[p.edge_index]!r} at {p.pos_m:g} m "
+                             f"with {p.start.v_mps:g} m/s")
+        self._events = Events(t, mine, [v for v in arrived if v in index],
+                              [v for v in sim.getStartingTeleportIDList() if v in index], collisions,
+                              bg_departed, bg_arrived)
+
+    def _now(self) -> float:
+        return 0.0 if self._t0 is None else self._truth.t_s
+
+    def _on_depart(self, vid: str) -> None:
+        i = self._index[vid]
+        self._departed[i] = True
+        veh = self._api.vehicle
+        veh.setSpeedMode(vid, 0)
+        mode = LANE_CHANGE_MODE.get(self._placements[i].start.lane_change)
+        if mode is not None:
+            veh.setLaneChangeMode(vid, mode)
+        veh.subscribe(vid, CONTROLLED_VARS, parameters=self._leader_param)
+
+    def _check_inserted(self, vid: str, t: float) -> None:
+        """A controlled vehicle that appears overlapping another vehicle is bad input."""
+        i = self._index[vid]
+        gap, other = self._truth.gap_m[i], self._truth.leader[i]
+        follower, behind = self._api.vehicle.getFollower(vid, 0.0)
+        if follower:
+            behind += self._api.vehicle.getMinGap(follower)
+            if not gap < 0 and behind < 0:
+                gap, other = behind, follower
+        if gap < 0:
+            raise InputError(f"vehicles: {vid!r} overlaps {other!r} when it appears at t = {t:g} s "
+                             f"(bumper-to-bumper gap {gap:.2f} m on edge {self._truth.edge[i]!r})")
+
+    def _read(self, t: float) -> Truth:
+        n, res, ids = len(self.ids), self._results, self.ids
+        state = np.full((n, 7), np.nan)
+        lane = np.full(n, -1, dtype=np.int64)
+        edge: list[str | None] = [None] * n
+        leader: list[str | None] = [None] * n
+        present = np.zeros(n, dtype=bool)
+        ahead = []
+        for i in np.flatnonzero(self._departed).tolist():
+            r = res.get(ids[i])
+            if r is None or r[tc.VAR_LANE_INDEX] < 0:  # arrived or removed, or teleporting
+                continue
+            present[i] = True
+            x, y = r[tc.VAR_POSITION]
+            state[i] = r[tc.VAR_SPEED], r[tc.VAR_ACCELERATION], r[tc.VAR_DISTANCE], x, y, r[tc.VAR_ANGLE], np.nan
+            lane[i], edge[i] = r[tc.VAR_LANE_INDEX], r[tc.VAR_ROAD_ID]
+            lid, g = r[tc.VAR_LEADER]
+            if lid and lid != ids[i]:
+                g += self._vtype.min_gap_m
+                if g <= self._range:
+                    leader[i] = lid
+                    state[i, 6] = g
+                    ahead.append(i)
+        v = state[:, 0]
+        rel = np.full(n, np.nan)
+        for i in ahead:
+            r = res.get(leader[i])
+            v_ahead = r[tc.VAR_SPEED] if r is not None else self._api.vehicle.getSpeed(leader[i])
+            rel[i] = v_ahead - v[i]
+        return Truth(t, present, self._x0 + state[:, 2], v, state[:, 1], state[:, 6], rel, leader, lane, edge,
+                     state[:, 3], state[:, 4], state[:, 5])
+
+    # ---------------------------------------------------------------- background vehicles
+
+    def track(self, ids: Iterable[str]) -> None:
+        """Report these background vehicles (present now) in ``tracked()`` every step until they arrive."""
+        veh = self._api.vehicle
+        for vid in ids:
+            if vid in self._index:
+                raise ValueError(f"track: {vid!r} is a controlled vehicle, not a background one")
+            if vid not in self._bg_x0:
+                raise ValueError(f"track: {vid!r} is not a background vehicle on the road now")
+            if vid not in self._tracked:
+                self._tracked[vid] = None
+                veh.subscribe(vid, TRACKED_VARS)
+                self._results[vid] = veh.getSubscriptionResults(vid)
+
+    def tracked(self) -> Tracked:
+        """State of the tracked background vehicles now."""
+        ids = list(self._tracked)
+        res = self._results
+        rows = [res[v] for v in ids]
+        pos = np.array([r[tc.VAR_POSITION] for r in rows], dtype=float).reshape(-1, 2)
+        num = np.array([(r[tc.VAR_ANGLE], r[tc.VAR_SPEED], r[tc.VAR_LANEPOSITION], r[tc.VAR_DISTANCE])
+                        for r in rows], dtype=float).reshape(-1, 4)
+        x0 = np.array([self._bg_x0[v] for v in ids], dtype=float)
+        return Tracked(self._truth.t_s, ids, pos[:, 0], pos[:, 1], num[:, 0], num[:, 1],
+                       [r[tc.VAR_ROAD_ID] for r in rows], np.array([r[tc.VAR_LANE_INDEX] for r in rows], dtype=np.int64),
+                       num[:, 2], x0 + num[:, 3])
+
+    def snapshot(self) -> Snapshot:
+        """Every background vehicle present now (getters: meant for a table written about once a second)."""
+        veh = self._api.vehicle
+        ids = [v for v in veh.getIDList() if v not in self._index and v in self._bg_x0]
+        num = np.array([(*veh.getPosition(v), veh.getSpeed(v), veh.getAcceleration(v), veh.getDistance(v),
+                         veh.getLaneIndex(v)) for v in ids], dtype=float).reshape(-1, 6)
+        x0 = np.array([self._bg_x0[v] for v in ids], dtype=float)
+        return Snapshot(self._truth.t_s, ids, [veh.getTypeID(v) for v in ids], [veh.getRoadID(v) for v in ids],
+                        num[:, 5].astype(np.int64), x0 + num[:, 4], num[:, 0], num[:, 1], num[:, 2], num[:, 3])
+
+    def _bg_start(self, vid: str) -> float:
+        """x_m of a background vehicle as it departs: where it is along its route (on the ring: along
+        the ring)."""
+        veh = self._api.vehicle
+        pos = veh.getLanePosition(vid)
+        if self._layout is not None and self._layout.ring_m is not None:
+            return self._layout.starts_m[self._layout.edges.index(veh.getRoadID(vid))] + pos
+        return float(self._offsets(tuple(veh.getRoute(vid)))[veh.getRouteIndex(vid)]) + pos
+
+    def _offsets(self, route: tuple[str, ...]) -> np.ndarray:
+        """Start of each edge of a route along it (m): edge lengths plus the junctions between them."""
+        out = self._offsets_cache.get(route)
+        if out is None:
+            net = self._net
+            steps = [net.length_m(a) + net.junction_m(a, b) for a, b in zip(route, route[1:])]
+            out = self._offsets_cache[route] = np.concatenate([[0.0], np.cumsum(steps)])
+        return out
+
+    # ---------------------------------------------------------------- route frames
+
+    def along(self, i: int, edges: Sequence[str], lane_pos_m: Sequence[float]) -> np.ndarray:
+        """Positions (edge id, position on its lane in m) as distances along controlled vehicle i's
+        route in its x_m frame; NaN where a position is not on the vehicle's remaining route (its
+        current edge, any lane, counts whole; edges it has left do not; nor do other roads or the
+        opposite direction). On the ring each position is taken at its next pass ahead."""
+        starts = self._route_starts(i)
+        get = starts.get
+        return np.array([get(e, math.nan) for e in edges], dtype=float) + np.asarray(lane_pos_m, dtype=float)
+
+    def _route_starts(self, i: int) -> dict[str, float]:
+        """Where each edge of vehicle i's remaining route starts in its x_m frame (m), this step."""
+        starts = self._starts_cache.get(i)
+        if starts is not None:
+            return starts
+        starts = {}
+        t = self._truth
+        if t.present[i]:
+            vid, net = self.ids[i], self._net
+            veh = self._api.vehicle
+            road, pos = t.edge[i], self._results[vid][tc.VAR_LANEPOSITION]
+            route, j = tuple(veh.getRoute(vid)), veh.getRouteIndex(vid)
+            here = float(t.x_m[i]) - pos
+            starts[road] = here
+            if road.startswith(":"):  # inside a junction: the rest of it, then the next edge
+                lane = f"{road}_{t.lane[i]}"
+                here += net.chain_m(lane)
+                j += 1
+                if j < len(route):
+                    starts.setdefault(route[j], here)
+            for a, b in zip(route[j:], route[j + 1:]):
+                end = here + net.length_m(a)
+                for inner, offset in net.internal_offsets(a, b).items():
+                    starts.setdefault(inner, end + offset)
+                here = end + net.junction_m(a, b)
+                starts.setdefault(b, here)
+        self._starts_cache[i] = starts
+        return starts
+
+    # ---------------------------------------------------------------- GUI
+
+    def show(self, modes: Sequence[int | None], receivers: Iterable[str] = ()) -> None:
+        """sumo-gui only: colour the controlled vehicles by automaton mode (1..6; None keeps the
+        colour) and flash a ring round the vehicles that received a V2X message in this step."""
+        if self._api is libsumo:
+            return
+        from cosim.plots.domains import MODE_COLOURS
+        veh = self._api.vehicle
+        for vid, mode, present in zip(self.ids, modes, self._truth.present.tolist()):
+            if present and mode is not None:
+                colour = _rgba(MODE_COLOURS[int(mode) - 1])
+                if self._colours.get(vid) != colour:
+                    veh.setColor(vid, colour)
+                    self._colours[vid] = colour
+        for vid in receivers:
+            veh.highlight(vid, (255, 255, 255, 255), -1, 160, max(3 * self._step_s, 0.3), 0)
+
+    def screenshot(self, path: Path, width: int = 1600, height: int = 900) -> None:
+        """sumo-gui only: save the view as an image after the next step."""
+        if self._api is libsumo:
+            raise RuntimeError("screenshot: only with gui=True")
+        self._api.gui.screenshot("View #0", str(path), width, height)
 
     def close(self) -> None:
         """End the simulation (idempotent)."""
         if self._api is not None:
             self._api.close()
             self._api = None
-            SumoSim._open = False
+            Simulation._open = False
 
-    def __enter__(self) -> SumoSim:
+    def __enter__(self) -> Simulation:
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def _read(self) -> Truth:
-        veh = self._api.vehicle
-        on_road = set(veh.getIDList())
-        state = np.full((len(self.ids), 3), np.nan)
-        for i, vid in enumerate(self.ids):
-            if vid in on_road:
-                state[i] = veh.getSpeed(vid), veh.getAcceleration(vid), veh.getDistance(vid)
-        v, a = state[:, 0], state[:, 1]
-        x = self._x0 + state[:, 2]
-        gap, rel, ahead = _ahead(x, v, self.ids, self._vtype.length_m,
-                                 self._length_m if self._road == "ring" else None)
-        t = round(self._api.simulation.getTime() - self._t0, 6)
-        return Truth(t, x, v, a, gap, rel, ahead)
 
-    def _check_start(self, vehicles: list[VehicleStart]) -> None:
-        seg = self._length_m / RING_EDGES if self._road == "ring" else 0.0
-        for i, s in enumerate(vehicles):
-            if self._truth.v_mps[i] != s.v_mps or math.isnan(self._truth.x_m[i]):
-                raise RuntimeError(f"SUMO did not insert vehicle {s.id!r} at v_mps={s.v_mps}")
-            edge = self._api.vehicle.getRoadID(s.id)
-            x = self._api.vehicle.getLanePosition(s.id) + (seg * int(edge[1:]) if seg else 0.0)
-            if abs(x - s.x_m) > 1e-6:
-                raise RuntimeError(f"SUMO inserted vehicle {s.id!r} at x_m={x}, not {s.x_m}")
+class SumoSim(Simulation):
+    """The built-in straight road or ring with vehicles placed by x_m (today's orchestrator's call);
+    ``step`` returns the collisions of the step."""
+
+    def __init__(self, run_dir: Path, road: str, length_m: float, vtype: VehicleType,
+                 vehicles: list[VehicleStart], step_s: float, seed: int = 0, gui: bool = False,
+                 collision_action: str = "warn"):
+        super().__init__(run_dir, Road(road, length_m), vtype, vehicles, step_s, seed=seed, gui=gui,
+                         collision_action=collision_action)
+
+    def step(self, accel_mps2: np.ndarray) -> list[Collision]:
+        return super().step(accel_mps2).collisions
 
 
-def _ahead(x: np.ndarray, v: np.ndarray, ids: list[str], length_m: float, ring_m: float | None):
-    """Gap (m), relative speed (m/s) and id of the vehicle ahead of each vehicle (NaN/None if none)."""
-    n = len(ids)
-    gap, rel, ahead = np.full(n, np.nan), np.full(n, np.nan), [None] * n
-    on = np.flatnonzero(~np.isnan(x))
-    if len(on) < 2:
-        return gap, rel, ahead
-    pos = np.mod(x[on], ring_m) if ring_m else x[on]
-    order = on[np.argsort(pos, kind="stable")]
-    back, front = (order, np.roll(order, -1)) if ring_m else (order[:-1], order[1:])
-    dist = x[front] - x[back]
-    gap[back] = (np.mod(dist, ring_m) if ring_m else dist) - length_m
-    rel[back] = v[front] - v[back]
-    for b, f in zip(back.tolist(), front.tolist()):
-        ahead[b] = ids[f]
-    return gap, rel, ahead
+# -------------------------------------------------------------------- inputs
 
 
-def _validate(road, length_m, vtype, vehicles, step_s, seed, collision_action) -> None:
-    if road not in ROADS:
-        raise ValueError(f"road: {road!r} is not one of {', '.join(ROADS)}")
-    if not (math.isfinite(length_m) and length_m > 0):
-        raise ValueError(f"length_m: {length_m} is not allowed; the road length must be > 0 m")
-    for field in ("length_m", "a_max_mps2", "v_max_mps"):
-        value = getattr(vtype, field)
-        if not (math.isfinite(value) and value > 0):
-            raise ValueError(f"vtype.{field}: {value} is not allowed; it must be > 0")
-    if not (math.isfinite(vtype.min_gap_m) and vtype.min_gap_m >= 0):
-        raise ValueError(f"vtype.min_gap_m: {vtype.min_gap_m} is not allowed; it must be >= 0")
+class _Inputs:
+    """The network, the user's files and the files the adapter writes for one run."""
+
+    def __init__(self, run_dir: Path, road: Road, vtype: VehicleType, traffic: Traffic):
+        self.run_dir, self.road, self.vtype = run_dir, road, vtype
+        self.layout: Layout | None = None
+        self.config = None
+        self.begin_s = 0.0
+        self.route_files: list[Path] = []
+        self.additional_files: list[Path] = []
+        if road.kind in BUILT_IN:
+            built = roads.build(road, road.speed_mps(vtype.v_max_mps), run_dir)
+            self.layout = built if isinstance(built, Layout) else None
+            net_path = built.net if isinstance(built, Layout) else built
+            self.net = read_network(net_path, "road")
+        else:
+            if road.config_file is not None:
+                self.config = read_config(Path(road.config_file))
+                self.begin_s = self.config.begin_s
+                self.route_files += self.config.route_files
+                self.additional_files += self.config.additional_files
+                self.net = read_network(self.config.net_file, "road.config_file")
+            else:
+                self.net = read_network(Path(road.net_file))
+            self.route_files += [Path(p) for p in road.route_files]
+            self.additional_files += [Path(p) for p in road.additional_files]
+        for key, files in (("road.route_files", self.route_files), ("road.additional_files", self.additional_files)):
+            for p in files:
+                if not p.is_file():
+                    raise InputError(f"{key}: {p} does not exist")
+        self._demand: Demand | None = None
+
+    @property
+    def demand(self) -> Demand:
+        """Route and vType ids of the user's files (read on first use: route files can be large)."""
+        if self._demand is None:
+            self._demand = read_demand([("road.route_files", p) for p in self.route_files]
+                                       + [("road.additional_files", p) for p in self.additional_files])
+        return self._demand
+
+    # --- controlled vehicles
+
+    def place(self, s: VehicleStart) -> _Placement:
+        """Resolve a controlled vehicle on the network; errors name the vehicle and what is wrong."""
+        lay, who = self.layout, f"vehicles: {s.id!r}"
+        if s.x_m is not None:
+            ring = lay.ring_m is not None
+            lo, hi = (0.0 if ring else self.vtype.length_m), lay.length_m
+            if not lo <= s.x_m < hi:
+                raise InputError(f"{who} x_m={s.x_m} is outside the road; allowed {lo:g} <= x_m < {hi:g} "
+                                 f"(front bumper, vehicle length {self.vtype.length_m:g} m)")
+            if ring:
+                seg = lay.length_m / RING_EDGES
+                k = min(int(s.x_m // seg), RING_EDGES - 1)
+                route, pos, index = _ring_route(k), s.x_m - k * seg, 0
+            else:
+                index = lay.locate(s.x_m)
+                route, pos = lay.edges, s.x_m - lay.starts_m[index]
+            self._check_lane(s, route, index)
+            return _Placement(s, route, index, s.lane, pos, s.x_m, ("road",))
+        if s.route_id:
+            if s.route_id not in self.demand.routes:
+                known = ", ".join(sorted(self.demand.routes)[:8]) or "none"
+                raise InputError(f"{who} route_id={s.route_id!r} is not a route of the route files (routes: {known})")
+            route = self.demand.routes[s.route_id]
+        else:
+            route = tuple(s.route)
+        for e in route:
+            if e not in self.net.edges:
+                raise InputError(f"{who} route: edge {e!r} is not in the network {self.net.path.name}")
+        for a, b in zip(route, route[1:]):
+            if (a, b) not in self.net.links:
+                raise InputError(f"{who} route: edge {a!r} does not lead to {b!r}; the route is not connected")
+        length = self.net.length_m(route[0])
+        if not self.vtype.length_m <= s.depart_pos_m < length:
+            raise InputError(f"{who} depart_pos_m={s.depart_pos_m} is beyond edge {route[0]!r}; allowed "
+                             f"{self.vtype.length_m:g} <= depart_pos_m < {length:g} (front bumper on the edge)")
+        self._check_lane(s, route, 0)
+        frame = ("road",) if lay is not None and route == lay.edges else route
+        return _Placement(s, route, 0, s.lane, float(s.depart_pos_m), float(s.depart_pos_m), frame)
+
+    def _check_lane(self, s: VehicleStart, route: tuple[str, ...], index: int) -> None:
+        who, edge = f"vehicles: {s.id!r}", route[index]
+        lanes = self.net.edges[edge]
+        if s.lane >= len(lanes):
+            raise InputError(f"{who} lane={s.lane}: edge {edge!r} has {len(lanes)} lane(s), 0..{len(lanes) - 1}")
+        if not lanes[s.lane].allows("passenger"):
+            raise InputError(f"{who} lane={s.lane}: lane {lanes[s.lane].id!r} does not allow passenger cars")
+        if s.lane_change != "off":
+            return
+        keep = {s.lane}
+        for a, b in zip(route[index:], route[index + 1:]):
+            if self.layout is not None and self.layout.ring_m is not None:
+                break  # every lane of the ring leads round it
+            nxt = {c.to_lane for c in self.net.links[(a, b)] if c.from_lane in keep}
+            if not nxt:
+                raise InputError(f"{who} lane={s.lane}: with lane_change = 'off' it keeps lane(s) "
+                                 f"{sorted(keep)} of edge {a!r}, which do not lead to {b!r}; give another "
+                                 f"lane or lane_change = 'sumo'")
+            keep = nxt
+
+    # --- files and command
+
+    def command(self, placements: list[_Placement], traffic: Traffic, step_s: float, seed: int,
+                collision_action: str, gui: bool) -> list[str]:
+        """Write the adapter's files; SUMO's command line."""
+        own_add, own_rou = self.run_dir / "road.add.xml", self.run_dir / "vehicles.rou.xml"
+        a = f"{self.vtype.a_max_mps2!r}"
+        adds = [("vType", {"id": VTYPE, "length": f"{self.vtype.length_m!r}", "minGap": f"{self.vtype.min_gap_m!r}",
+                           "accel": a, "decel": a, "emergencyDecel": a, "maxSpeed": f"{self.vtype.v_max_mps!r}",
+                           "sigma": "0", "tau": f"{step_s!r}", "speedFactor": "1", "speedDev": "0",
+                           "timeToTeleport": "-1"})]
+        ring = self.layout is not None and self.layout.ring_m is not None
+        if ring:  # entering edge i, a vehicle gets route r{i} again: it goes round forever
+            adds += [("route", {"id": f"r{i}", "edges": " ".join(_ring_route(i))}) for i in range(RING_EDGES)]
+            adds += [("rerouter", {"id": f"loop{i}", "edges": f"e{i}"}, [("interval", {"begin": "0", "end": "1e12"},
+                      [("routeProbReroute", {"id": f"r{i}"})])]) for i in range(RING_EDGES)]
+        write_xml(own_add, "additional", adds)
+        routes: dict[tuple[str, ...], str] = {}
+        vehicles = []
+        for p in sorted(placements, key=lambda p: p.start.depart_s):  # SUMO reads them in time order
+            if ring:
+                rid = f"r{int(p.route[0][1:])}"
+            else:
+                rid = routes.setdefault(p.route, f"cosim.route.{len(routes)}")
+            vehicles.append(("vehicle", {"id": p.start.id, "type": VTYPE, "route": rid,
+                                         "depart": f"{self.begin_s + p.start.depart_s!r}",
+                                         "departLane": str(p.lane), "departPos": f"{p.pos_m!r}",
+                                         "departSpeed": f"{p.start.v_mps!r}", "insertionChecks": "none",
+                                         **({"departEdge": str(p.edge_index)} if p.edge_index else {})}))
+        write_xml(own_rou, "routes", [("route", {"id": rid, "edges": " ".join(r)}) for r, rid in routes.items()]
+                  + vehicles)
+        route_files = [*self.route_files, own_rou]
+        add_files = [*self.additional_files, own_add]
+        route_files += self._traffic_files(traffic, placements, seed, add_files)
+        cmd = [roads.binary_path("sumo-gui") if gui else "sumo"]
+        if self.config is not None:
+            cmd += ["-c", str(self.road.config_file)]
+        else:
+            cmd += ["-n", str(self.net.path)]
+        cmd += ["-a", ",".join(map(str, add_files)), "-r", ",".join(map(str, route_files)),
+                "--step-length", f"{step_s:.3f}", "--seed", str(seed), "--collision.action", collision_action,
+                *OPTIONS]
+        if gui:
+            cmd += ["--start", "--quit-on-end"]
+        return cmd + list(self.road.sumo_args)
+
+    def _traffic_files(self, traffic: Traffic, placements: list[_Placement], seed: int,
+                       add_files: list[Path]) -> list[Path]:
+        """Write the generated background traffic; its route files (its vTypes join add_files)."""
+        if not traffic.generated:
+            return []
+        types = self.run_dir / "traffic.add.xml"
+        write_xml(types, "additional", vtype_entries(traffic, self.demand.vtypes if self.route_files
+                                                     or self.additional_files else set()))
+        add_files.append(types)
+        out = []
+        if self.layout is not None and (traffic.flow_vph or traffic.ramp_flow_vph or traffic.fill_veh_per_km):
+            path = self.run_dir / "traffic.rou.xml"
+            write_road_traffic(path, traffic, self.layout, self.begin_s, self._occupied(placements),
+                               [f"r{i}" for i in range(RING_EDGES)])
+            out.append(path)
+        if traffic.random_trips_vph:
+            path = self.run_dir / "trips.rou.xml"
+            random_trips(path, self.net.path, traffic, self.begin_s, seed)
+            out.append(path)
+        return out
+
+    def _occupied(self, placements: list[_Placement]) -> list[Occupied]:
+        """The controlled vehicles on the built-in road at t = 0, for the fill to keep clear of."""
+        lay, out = self.layout, []
+        for p in placements:
+            edge = p.route[p.edge_index]
+            if p.start.depart_s == 0 and edge in lay.edges:
+                k = lay.edges.index(edge)
+                out.append(Occupied(lay.starts_m[k] + p.pos_m, p.lane - lay.shifts[k], self.vtype.length_m))
+        return out
+
+
+def _ring_route(k: int) -> tuple[str, ...]:
+    return tuple(f"e{(k + i) % RING_EDGES}" for i in range(RING_LAPS * RING_EDGES))
+
+
+# -------------------------------------------------------------------- checks
+
+
+def _check(road: Road, vtype: VehicleType, vehicles: Sequence[VehicleStart], step_s: float, seed: int,
+           traffic: Traffic, sensing_range_m: float, collision_action: str) -> None:
+    road.check()
+    vtype.check()
     ms = step_s * 1000
-    if not (math.isfinite(step_s) and step_s > 0 and abs(ms - round(ms)) < 1e-9):
-        raise ValueError(f"step_s: {step_s} is not allowed; it must be a positive multiple of 0.001 s")
+    if not (isinstance(step_s, (int, float)) and math.isfinite(step_s) and step_s > 0 and abs(ms - round(ms)) < 1e-9):
+        raise InputError(f"step_s: {step_s} is not allowed; it must be a positive multiple of 0.001 s")
     if not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed: {seed!r} is not allowed; it must be an integer >= 0")
+        raise InputError(f"seed: {seed!r} is not allowed; it must be an integer >= 0")
     if collision_action not in COLLISION_ACTIONS:
-        raise ValueError(f"collision_action: {collision_action!r} is not one of {', '.join(COLLISION_ACTIONS)}")
+        raise InputError(f"collision_action: {collision_action!r} is not one of {', '.join(COLLISION_ACTIONS)}")
+    if not (isinstance(sensing_range_m, (int, float)) and sensing_range_m > 0):
+        raise InputError(f"sensing_range_m: {sensing_range_m!r} is not allowed; it must be > 0")
+    traffic.check(road.kind)
     if not vehicles:
-        raise ValueError("vehicles: empty; at least one vehicle is needed")
+        raise InputError("vehicles: empty; at least one vehicle is needed")
     seen = set()
-    lo = 0.0 if road == "ring" else vtype.length_m
     for s in vehicles:
         if not isinstance(s.id, str) or not s.id or s.id in seen:
-            raise ValueError(f"vehicles: id {s.id!r} is empty or duplicate; ids must be unique strings")
+            raise InputError(f"vehicles: id {s.id!r} is empty or duplicate; ids must be unique strings")
         seen.add(s.id)
-        if not (math.isfinite(s.x_m) and lo <= s.x_m < length_m):
-            raise ValueError(f"vehicles: {s.id!r} x_m={s.x_m} is outside the road; allowed "
-                             f"{lo:g} <= x_m < {length_m:g} (front bumper, vehicle length {vtype.length_m:g} m)")
-        if not (math.isfinite(s.v_mps) and 0 <= s.v_mps <= vtype.v_max_mps):
-            raise ValueError(f"vehicles: {s.id!r} v_mps={s.v_mps} is not allowed; "
-                             f"0 <= v_mps <= v_max_mps={vtype.v_max_mps:g}")
-    x = np.array([s.x_m for s in vehicles])
-    order = np.argsort(x, kind="stable")
-    gaps = np.diff(x[order]) - vtype.length_m
-    if road == "ring" and len(x) > 1:
-        gaps = np.append(gaps, x[order[0]] + length_m - x[order[-1]] - vtype.length_m)
-    bad = np.flatnonzero(gaps < 0)
-    if len(bad):
-        back, front = vehicles[order[bad[0]]], vehicles[order[(bad[0] + 1) % len(x)]]
-        raise ValueError(f"vehicles: {back.id!r} (x_m={back.x_m}) overlaps {front.id!r} (x_m={front.x_m}); "
-                         f"front bumpers must be at least the vehicle length {vtype.length_m:g} m apart")
+        s.check(road.kind, vtype)
 
 
-def _write_inputs(run_dir: Path, road: str, length_m: float, vtype: VehicleType,
-                  vehicles: list[VehicleStart], step_s: float) -> tuple[Path, Path, Path]:
-    """Write the network (built with netconvert), the vType/routes and the vehicles; their paths."""
-    speed = f"{vtype.v_max_mps!r}"
-    if road == "straight":
-        nodes = [("n0", 0.0, 0.0), ("n1", length_m, 0.0)]
-        edges = [{"id": "e0", "from": "n0", "to": "n1", "length": f"{length_m!r}", "speed": speed}]
-    else:
-        radius, seg = length_m / (2 * math.pi), length_m / RING_EDGES
-        arc = [radius * np.exp(2j * np.pi * k / (8 * RING_EDGES)) for k in range(8 * RING_EDGES + 1)]
-        nodes = [(f"n{i}", arc[8 * i].real, arc[8 * i].imag) for i in range(RING_EDGES)]
-        edges = [{"id": f"e{i}", "from": f"n{i}", "to": f"n{(i + 1) % RING_EDGES}", "length": f"{seg!r}",
-                  "speed": speed, "shape": " ".join(f"{p.real:.4f},{p.imag:.4f}" for p in arc[8 * i:8 * i + 9])}
-                 for i in range(RING_EDGES)]
-    nod, edg, net = run_dir / "road.nod.xml", run_dir / "road.edg.xml", run_dir / "road.net.xml"
-    _write_xml(nod, "nodes", [("node", {"id": i, "x": f"{x:.4f}", "y": f"{y:.4f}"}) for i, x, y in nodes])
-    _write_xml(edg, "edges", [("edge", {**e, "numLanes": "1"}) for e in edges])
-    _netconvert(nod, edg, net)
-
-    n_edges = 1 if road == "straight" else RING_EDGES
-    seg = length_m / n_edges
-    a = f"{vtype.a_max_mps2!r}"
-    add = [("vType", {"id": "automaton", "length": f"{vtype.length_m!r}", "minGap": f"{vtype.min_gap_m!r}",
-                      "accel": a, "decel": a, "emergencyDecel": a, "maxSpeed": speed, "sigma": "0",
-                      "tau": f"{step_s!r}", "speedFactor": "1", "speedDev": "0"})]
-    add += [("route", {"id": f"r{i}", "edges": " ".join(f"e{(i + k) % n_edges}" for k in range(n_edges))})
-            for i in range(n_edges)]
-    if road == "ring":  # entering edge i, a vehicle gets route r{i} again: it goes round forever
-        add += [("rerouter", {"id": f"loop{i}", "edges": f"e{i}"}, [("interval", {"begin": "0", "end": "1e12"},
-                 [("routeProbReroute", {"id": f"r{i}"})])]) for i in range(n_edges)]
-    rou = []
-    for s in vehicles:
-        edge = min(int(s.x_m // seg), n_edges - 1)
-        rou.append(("vehicle", {"id": s.id, "type": "automaton", "route": f"r{edge}", "depart": "0",
-                                "departPos": f"{s.x_m - edge * seg!r}", "departSpeed": f"{s.v_mps!r}",
-                                "insertionChecks": "none"}))
-    add_path, rou_path = run_dir / "road.add.xml", run_dir / "vehicles.rou.xml"
-    _write_xml(add_path, "additional", add)
-    _write_xml(rou_path, "routes", rou)
-    return net, add_path, rou_path
+def _check_overlaps(placements: list[_Placement], layout: Layout | None, vtype: VehicleType) -> None:
+    """Controlled vehicles departing together must not overlap: front bumpers at least a vehicle
+    length apart in a lane (on a built-in road by road position, else on their first edge)."""
+    groups: dict[tuple, list[tuple[float, VehicleStart]]] = {}
+    for p in placements:
+        edge = p.route[p.edge_index]
+        if layout is not None and edge in layout.edges:
+            k = layout.edges.index(edge)
+            key, x = (p.start.depart_s, "road", p.lane - layout.shifts[k]), layout.starts_m[k] + p.pos_m
+        else:
+            key, x = (p.start.depart_s, edge, p.lane), p.pos_m
+        groups.setdefault(key, []).append((x, p.start))
+    ring = layout.ring_m if layout is not None else None
+    for key, items in groups.items():
+        items.sort(key=lambda item: item[0])
+        pairs = list(zip(items, items[1:]))
+        if ring and key[1] == "road" and len(items) > 1:
+            pairs.append((items[-1], (items[0][0] + ring, items[0][1])))
+        for (xb, back), (xf, front) in pairs:
+            if xf - xb < vtype.length_m:
+                label = "x_m" if back.x_m is not None else "depart_pos_m"
+                raise InputError(f"vehicles: {back.id!r} ({label}={xb if back.x_m is None else back.x_m}) "
+                                 f"overlaps {front.id!r} ({label}={front.x_m if front.x_m is not None else xf}); "
+                                 f"front bumpers must be at least the vehicle length {vtype.length_m:g} m apart")
 
 
-def _netconvert(nod: Path, edg: Path, net: Path) -> None:
-    """Build ``net`` from the node and edge files (all in one folder), or copy it from the cache."""
-    binary = _binary("netconvert")
-    stat = os.stat(binary)
-    key = hashlib.sha256(b"\0".join([nod.read_bytes(), edg.read_bytes(), " ".join(NETCONVERT_OPTIONS).encode(),
-                                     f"{binary} {stat.st_size} {stat.st_mtime_ns}".encode()])).hexdigest()
-    cached = _cache_dir() / f"{key}.net.xml"
-    if cached.is_file():
-        shutil.copyfile(cached, net)
-        return
-    # relative names, so that the header netconvert writes into the network names no folder
-    proc = subprocess.run([binary, "--node-files", nod.name, "--edge-files", edg.name, "-o", net.name,
-                           *NETCONVERT_OPTIONS], cwd=net.parent, capture_output=True, text=True)
-    if proc.returncode != 0:
-        raise RuntimeError(f"netconvert failed on {edg}: {proc.stderr.strip()}")
-    try:  # a unique name renamed into place: concurrent runs never see a partial file
-        cached.parent.mkdir(parents=True, exist_ok=True)
-        partial = cached.with_name(f"{key}.{os.getpid()}.partial")
-        shutil.copyfile(net, partial)
-        os.replace(partial, cached)
-    except OSError:  # no writable cache: every run builds its network
-        pass
+def _check_display() -> None:
+    """sumo-gui needs an X display that accepts a connection (not only DISPLAY set)."""
+    name = os.environ.get("DISPLAY")
+    if not name:
+        raise InputError("gui=True (--gui) needs a display, but DISPLAY is not set; run without --gui")
+    lib = ctypes.util.find_library("X11")
+    if lib is None:
+        raise InputError("gui=True (--gui) needs libX11 to reach the display; install it or run without --gui")
+    x11 = ctypes.CDLL(lib)
+    x11.XOpenDisplay.restype = ctypes.c_void_p
+    x11.XOpenDisplay.argtypes = [ctypes.c_char_p]
+    x11.XCloseDisplay.argtypes = [ctypes.c_void_p]
+    display = x11.XOpenDisplay(name.encode())
+    if not display:
+        raise InputError(f"gui=True (--gui): the display DISPLAY={name!r} does not accept a connection; "
+                         f"start an X server (e.g. Xvfb) or run without --gui")
+    x11.XCloseDisplay(display)
 
 
-def _cache_dir() -> Path:
-    """The folder of cached road networks."""
-    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
-    return Path(base) / "v2x-cosim" / "sumo-net"
+def _rgba(colour: str) -> tuple[int, int, int, int]:
+    return int(colour[1:3], 16), int(colour[3:5], 16), int(colour[5:7], 16), 255
 
 
-def _write_xml(path: Path, root: str, children: list) -> None:
-    """children: (tag, attributes) or (tag, attributes, children) tuples."""
-    def build(parent, items):
-        for tag, attrs, *sub in items:
-            build(ET.SubElement(parent, tag, attrs), sub[0] if sub else [])
-    tree = ET.Element(root)
-    build(tree, children)
-    ET.indent(tree)
-    ET.ElementTree(tree).write(path, encoding="utf-8", xml_declaration=True)
+@contextmanager
+def _captured():
+    """Catch what SUMO writes to the process's stdout and stderr (file descriptors 1 and 2); the
+    text, once the block ends, is the yielded list's one item."""
+    text: list[str] = []
+    sys.stdout.flush()
+    sys.stderr.flush()
+    with tempfile.TemporaryFile() as tmp:
+        saved = os.dup(1), os.dup(2)
+        os.dup2(tmp.fileno(), 1)
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield text
+        finally:
+            os.dup2(saved[0], 1)
+            os.dup2(saved[1], 2)
+            os.close(saved[0])
+            os.close(saved[1])
+            tmp.seek(0)
+            text.append(tmp.read().decode(errors="replace"))
 
 
-def _binary(name: str) -> str:
-    """Path of a SUMO program: the eclipse-sumo package's bin, else PATH."""
-    try:
-        import sumo
-        path = Path(sumo.SUMO_HOME) / "bin" / name
-        if path.is_file():
-            return str(path)
-    except ImportError:
-        pass
-    found = shutil.which(name)
-    if found is None:
-        raise FileNotFoundError(f"SUMO program {name!r} not found: pip install 'eclipse-sumo>=1.20' "
-                                f"(it ships netconvert and sumo-gui) or put SUMO's bin on PATH")
-    return found
-
+def _one_line(err: Exception, captured: list[str]) -> str:
+    """SUMO's error message (and what it printed) as one line."""
+    lines = [line.strip() for text in (str(err), *captured) for line in text.splitlines()]
+    seen, out = set(), []
+    for line in lines:
+        line = line.removeprefix("Error: ")
+        if line and line not in seen and not line.startswith("Quitting"):
+            seen.add(line)
+            out.append(line)
+    return "; ".join(out) or type(err).__name__

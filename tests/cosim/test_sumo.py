@@ -85,7 +85,7 @@ def test_gap_and_relative_speed_are_bumper_to_bumper_to_the_vehicle_ahead(sim):
     # given out of road order on purpose: the vehicle ahead is found by position
     s = sim("straight", 500.0, [("v3", 150.0, 25.0), ("v1", 200.0, 20.0), ("v2", 190.0, 18.0)])
     t = s.truth()
-    assert t.ahead == ["v2", None, "v1"]
+    assert t.leader == ["v2", None, "v1"]
     np.testing.assert_allclose(t.gap_m, [190 - 4.5 - 150, np.nan, 200 - 4.5 - 190])
     np.testing.assert_allclose(t.rel_speed_mps, [18 - 25, np.nan, 20 - 18])
     # libsumo's getLeader distance is the same gap minus minGap
@@ -99,7 +99,7 @@ def test_ring_positions_unwrap_over_laps(sim):
         _step(s, [0.0, 0.0, 0.0])
     t = s.truth()
     np.testing.assert_allclose(t.x_m, [690.0, 620.0, 503.0], atol=1e-6)
-    assert t.ahead == ["v3", "v1", "v2"]
+    assert t.leader == ["v3", "v1", "v2"]
     np.testing.assert_allclose(t.gap_m, [200 - 187 - 4.5, 70 - 4.5, 117 - 4.5], atol=1e-6)
 
 
@@ -122,7 +122,7 @@ def test_removed_or_arrived_vehicles_read_as_nan(sim):
     collided = [c for _ in range(3) for c in _step(s, [0.0, 0.0, 0.0])[2]]
     t = s.truth()
     assert [(c.collider, c.victim) for c in collided] == [("v3", "v2")]
-    assert np.isnan(t.x_m).all() and t.ahead == [None, None, None]  # v1 drove off the end
+    assert np.isnan(t.x_m).all() and t.leader == [None, None, None]  # v1 drove off the end
     s.step(np.zeros(3))  # commands for absent vehicles are ignored
 
 
@@ -143,7 +143,7 @@ def test_one_simulation_per_process(sim):
 
 
 @pytest.mark.parametrize("kw, message", [
-    ({"road": "loop"}, "road: 'loop' is not one of straight, ring"),
+    ({"road": "loop"}, "road.kind: 'loop' is not one of straight, ring, highway, grid, sumo"),
     ({"length_m": 0.0}, "length_m: 0.0 is not allowed"),
     ({"step_s": 0.0}, "step_s: 0.0 is not allowed"),
     ({"step_s": 0.0005}, "step_s: 0.0005 is not allowed; it must be a positive multiple of 0.001 s"),
