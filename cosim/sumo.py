@@ -64,8 +64,6 @@ VTYPE = "automaton"
 LANE_CHANGE_MODE = {"off": 0}  # "sumo": SUMO's default mode is left alone
 CONTROLLED_VARS = (tc.VAR_SPEED, tc.VAR_ACCELERATION, tc.VAR_DISTANCE, tc.VAR_LANE_INDEX, tc.VAR_ROAD_ID,
                    tc.VAR_LANEPOSITION, tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_LEADER)
-TRACKED_VARS = (tc.VAR_SPEED, tc.VAR_DISTANCE, tc.VAR_LANE_INDEX, tc.VAR_ROAD_ID, tc.VAR_LANEPOSITION,
-                tc.VAR_POSITION, tc.VAR_ANGLE)
 OPTIONS = ("--step-method.ballistic", "true", "--collision.mingap-factor", "0", "--no-step-log",
            "--no-warnings", "--duration-log.disable", "--xml-validation", "never",
            "--xml-validation.net", "never", "--xml-validation.routes", "never")
@@ -80,7 +78,7 @@ class Truth:
     gap_m: bumper-to-bumper distance to the vehicle ahead (own front to its rear, m), rel_speed_mps:
     its speed minus own (m/s), leader: its id; NaN/None without a vehicle ahead within the sensing
     range. lane: SUMO lane index (0 = rightmost), edge: SUMO edge id (``:``-prefixed inside a
-    junction).
+    junction) and its code (``Simulation.edge_codes``, -1 when absent).
     """
 
     t_s: float
@@ -93,6 +91,7 @@ class Truth:
     leader: list[str | None]
     lane: np.ndarray
     edge: list[str | None]
+    edge_code: np.ndarray
     pos_x_m: np.ndarray
     pos_y_m: np.ndarray
     heading_deg: np.ndarray
@@ -126,9 +125,10 @@ class Events:
 
 @dataclass(frozen=True)
 class Tracked:
-    """The tracked background vehicles present at t_s (s), in the order they were tracked: SUMO's
-    Cartesian front-bumper position (m), heading (deg, 0 = north, clockwise), speed (m/s), edge,
-    lane index, position on the lane (m) and x_m (along the vehicle's own route, m)."""
+    """The tracked background vehicles on the road at t_s (s), in the order they were tracked: SUMO's
+    Cartesian front-bumper position (m), heading (deg, 0 = north, clockwise), speed (m/s), edge (id
+    and code, see ``Simulation.edge_codes``), lane index, position on the lane (m) and x_m (along the
+    vehicle's own route, m)."""
 
     t_s: float
     ids: list[str]
@@ -137,6 +137,7 @@ class Tracked:
     heading_deg: np.ndarray
     v_mps: np.ndarray
     edge: list[str]
+    edge_code: np.ndarray
     lane: np.ndarray
     lane_pos_m: np.ndarray
     x_m: np.ndarray
@@ -206,6 +207,9 @@ class Simulation:
         run_dir.mkdir(parents=True, exist_ok=True)
         files = _Inputs(run_dir, road, vtype, traffic)
         self._net, self._layout = files.net, files.layout
+        self.edges = [*self._net.edges, *self._net.internal]
+        """Every edge id of the network (normal, then internal); an edge's code is its index here."""
+        self._edge_code = {e: k for k, e in enumerate(self.edges)}
         self._placements = [files.place(v) for v in vehicles]
         _check_overlaps(self._placements, self._layout, vtype)
         keys: dict[tuple, int] = {}
@@ -228,6 +232,7 @@ class Simulation:
             self._api = traci
         else:
             self._api = libsumo
+        self._get = _Getters(self._api)
         error = None
         with _captured() as out, open(os.devnull, "w") as devnull:
             try:
@@ -255,7 +260,8 @@ class Simulation:
         self._tracked: dict[str, None] = {}  # an ordered set
         self._bg_x0: dict[str, float] = {}
         self._offsets_cache: dict[tuple[str, ...], np.ndarray] = {}
-        self._starts_cache: dict[int, dict[str, float]] = {}
+        self._route_tables: dict[int, np.ndarray] = {}  # per controlled vehicle, for this step
+        self._plans: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
         self._colours: dict[str, tuple] = {}
         self._t0 = None
         self._advance()
@@ -314,7 +320,7 @@ class Simulation:
                 collisions.append(Collision(t, c.collider, c.victim, c.type))
         self._colliding = pairs  # SUMO repeats a collision every step while the vehicles overlap
         self._results = api.vehicle.getAllSubscriptionResults()
-        self._starts_cache.clear()
+        self._route_tables.clear()
         self._truth = self._read(t)
         for vid in mine:
             self._check_inserted(vid, t)
@@ -383,45 +389,48 @@ class Simulation:
             r = res.get(leader[i])
             v_ahead = r[tc.VAR_SPEED] if r is not None else self._api.vehicle.getSpeed(leader[i])
             rel[i] = v_ahead - v[i]
+        code = self._edge_code
+        codes = np.array([code[e] if e is not None else -1 for e in edge], dtype=np.int64)
         return Truth(t, present, self._x0 + state[:, 2], v, state[:, 1], state[:, 6], rel, leader, lane, edge,
-                     state[:, 3], state[:, 4], state[:, 5])
+                     codes, state[:, 3], state[:, 4], state[:, 5])
 
     # ---------------------------------------------------------------- background vehicles
 
     def track(self, ids: Iterable[str]) -> None:
-        """Report these background vehicles (present now) in ``tracked()`` every step until they arrive."""
-        veh = self._api.vehicle
+        """Report these background vehicles (present now) in ``tracked()`` until they arrive."""
         for vid in ids:
             if vid in self._index:
                 raise ValueError(f"track: {vid!r} is a controlled vehicle, not a background one")
             if vid not in self._bg_x0:
                 raise ValueError(f"track: {vid!r} is not a background vehicle on the road now")
-            if vid not in self._tracked:
-                self._tracked[vid] = None
-                veh.subscribe(vid, TRACKED_VARS)
-                self._results[vid] = veh.getSubscriptionResults(vid)
+            self._tracked[vid] = None
 
     def tracked(self) -> Tracked:
-        """State of the tracked background vehicles now."""
-        ids = list(self._tracked)
-        res = self._results
-        rows = [res[v] for v in ids]
-        pos = np.array([r[tc.VAR_POSITION] for r in rows], dtype=float).reshape(-1, 2)
-        num = np.array([(r[tc.VAR_ANGLE], r[tc.VAR_SPEED], r[tc.VAR_LANEPOSITION], r[tc.VAR_DISTANCE])
-                        for r in rows], dtype=float).reshape(-1, 4)
+        """State of the tracked background vehicles now.
+
+        Read with getters: for a few hundred vehicles they cost less than subscriptions (1.5 us per
+        value against 2.4 us, of which 1.6 us inside SUMO's step, on SUMO 1.28)."""
+        g = self._get
+        lane_ids = [(v, g.lane_id(v)) for v in self._tracked]
+        ids = [v for v, lane in lane_ids if lane]  # none while teleporting
+        lanes = [lane.rsplit("_", 1) for _, lane in lane_ids if lane]
+        pos = np.array([g.position(v) for v in ids], dtype=float).reshape(-1, 2)
+        num = np.array([(g.angle(v), g.speed(v), g.lane_position(v), g.distance(v)) for v in ids],
+                       dtype=float).reshape(-1, 4)
         x0 = np.array([self._bg_x0[v] for v in ids], dtype=float)
-        return Tracked(self._truth.t_s, ids, pos[:, 0], pos[:, 1], num[:, 0], num[:, 1],
-                       [r[tc.VAR_ROAD_ID] for r in rows], np.array([r[tc.VAR_LANE_INDEX] for r in rows], dtype=np.int64),
-                       num[:, 2], x0 + num[:, 3])
+        code = self._edge_code
+        return Tracked(self._truth.t_s, ids, pos[:, 0], pos[:, 1], num[:, 0], num[:, 1], [e for e, _ in lanes],
+                       np.array([code[e] for e, _ in lanes], dtype=np.int64),
+                       np.array([int(k) for _, k in lanes], dtype=np.int64), num[:, 2], x0 + num[:, 3])
 
     def snapshot(self) -> Snapshot:
         """Every background vehicle present now (getters: meant for a table written about once a second)."""
-        veh = self._api.vehicle
-        ids = [v for v in veh.getIDList() if v not in self._index and v in self._bg_x0]
-        num = np.array([(*veh.getPosition(v), veh.getSpeed(v), veh.getAcceleration(v), veh.getDistance(v),
-                         veh.getLaneIndex(v)) for v in ids], dtype=float).reshape(-1, 6)
+        g = self._get
+        ids = [v for v in self._api.vehicle.getIDList() if v in self._bg_x0]
+        num = np.array([(*g.position(v), g.speed(v), g.acceleration(v), g.distance(v), g.lane_index(v))
+                        for v in ids], dtype=float).reshape(-1, 6)
         x0 = np.array([self._bg_x0[v] for v in ids], dtype=float)
-        return Snapshot(self._truth.t_s, ids, [veh.getTypeID(v) for v in ids], [veh.getRoadID(v) for v in ids],
+        return Snapshot(self._truth.t_s, ids, [g.type_id(v) for v in ids], [g.road_id(v) for v in ids],
                         num[:, 5].astype(np.int64), x0 + num[:, 4], num[:, 0], num[:, 1], num[:, 2], num[:, 3])
 
     def _bg_start(self, vid: str) -> float:
@@ -444,33 +453,38 @@ class Simulation:
 
     # ---------------------------------------------------------------- route frames
 
-    def along(self, i: int, edges: Sequence[str], lane_pos_m: Sequence[float]) -> np.ndarray:
-        """Positions (edge id, position on its lane in m) as distances along controlled vehicle i's
-        route in its x_m frame; NaN where a position is not on the vehicle's remaining route (its
+    def edge_codes(self, edges: Iterable[str]) -> np.ndarray:
+        """Codes of edge ids (their index in ``edges``; -1 for an id not in the network)."""
+        code = self._edge_code
+        return np.array([code.get(e, -1) for e in edges], dtype=np.int64)
+
+    def along(self, i: int, edge_code: np.ndarray, lane_pos_m: np.ndarray) -> np.ndarray:
+        """Positions (edge code, position on its lane in m) as distances along controlled vehicle i's
+        route in its x_m frame (m); NaN where a position is not on the vehicle's remaining route (its
         current edge, any lane, counts whole; edges it has left do not; nor do other roads or the
         opposite direction). On the ring each position is taken at its next pass ahead."""
-        starts = self._route_starts(i)
-        get = starts.get
-        return np.array([get(e, math.nan) for e in edges], dtype=float) + np.asarray(lane_pos_m, dtype=float)
+        table = self._route_tables.get(i)
+        if table is None:
+            table = np.full(len(self.edges) + 1, np.nan)  # the last entry answers code -1
+            t = self._truth
+            if t.present[i]:
+                vid = self.ids[i]
+                veh = self._api.vehicle
+                codes, rel = self._route_plan(tuple(veh.getRoute(vid)), veh.getRouteIndex(vid), t.edge[i],
+                                              int(t.lane[i]))
+                table[codes] = float(t.x_m[i]) - self._results[vid][tc.VAR_LANEPOSITION] + rel
+            self._route_tables[i] = table
+        return table[np.asarray(edge_code, dtype=np.int64)] + np.asarray(lane_pos_m, dtype=float)
 
-    def _route_starts(self, i: int) -> dict[str, float]:
-        """Where each edge of vehicle i's remaining route starts in its x_m frame (m), this step."""
-        starts = self._starts_cache.get(i)
-        if starts is not None:
-            return starts
-        starts = {}
-        t = self._truth
-        if t.present[i]:
-            vid, net = self.ids[i], self._net
-            veh = self._api.vehicle
-            road, pos = t.edge[i], self._results[vid][tc.VAR_LANEPOSITION]
-            route, j = tuple(veh.getRoute(vid)), veh.getRouteIndex(vid)
-            here = float(t.x_m[i]) - pos
-            starts[road] = here
+    def _route_plan(self, route: tuple[str, ...], j: int, road: str, lane: int) -> tuple[np.ndarray, np.ndarray]:
+        """Codes of the edges of a route's remaining part from edge j (or from inside a junction after
+        it, on lane ``road_lane``) and where each starts relative to the current edge's start (m)."""
+        key = (route, j, road, lane)
+        plan = self._plans.get(key)
+        if plan is None:
+            net, starts, here = self._net, {road: 0.0}, 0.0
             if road.startswith(":"):  # inside a junction: the rest of it, then the next edge
-                lane = f"{road}_{t.lane[i]}"
-                here += net.chain_m(lane)
-                j += 1
+                here, j = net.chain_m(f"{road}_{lane}"), j + 1
                 if j < len(route):
                     starts.setdefault(route[j], here)
             for a, b in zip(route[j:], route[j + 1:]):
@@ -479,8 +493,9 @@ class Simulation:
                     starts.setdefault(inner, end + offset)
                 here = end + net.junction_m(a, b)
                 starts.setdefault(b, here)
-        self._starts_cache[i] = starts
-        return starts
+            plan = self._plans[key] = (np.array([self._edge_code[e] for e in starts], dtype=np.int64),
+                                       np.array(list(starts.values())))
+        return plan
 
     # ---------------------------------------------------------------- GUI
 
@@ -518,6 +533,22 @@ class Simulation:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+class _Getters:
+    """The vehicle getters the adapter calls many times per step. With libsumo they are its C
+    functions themselves (speed: that skips the Python wrapper around each, 20 % of a call)."""
+
+    NAMES = {"position": "getPosition", "angle": "getAngle", "speed": "getSpeed", "acceleration": "getAcceleration",
+             "lane_position": "getLanePosition", "distance": "getDistance", "lane_id": "getLaneID",
+             "lane_index": "getLaneIndex", "road_id": "getRoadID", "type_id": "getTypeID"}
+
+    def __init__(self, api, raw: bool = True):
+        for name, getter in self.NAMES.items():
+            if api is libsumo and raw:
+                setattr(self, name, getattr(libsumo._libsumo, f"vehicle_{getter}"))
+            else:
+                setattr(self, name, getattr(api.vehicle, getter))
 
 
 class SumoSim(Simulation):
@@ -648,7 +679,7 @@ class _Inputs:
         adds = [("vType", {"id": VTYPE, "length": f"{self.vtype.length_m!r}", "minGap": f"{self.vtype.min_gap_m!r}",
                            "accel": a, "decel": a, "emergencyDecel": a, "maxSpeed": f"{self.vtype.v_max_mps!r}",
                            "sigma": "0", "tau": f"{step_s!r}", "speedFactor": "1", "speedDev": "0",
-                           "timeToTeleport": "-1"})]
+                           "actionStepLength": f"{step_s!r}", "timeToTeleport": "-1"})]
         ring = self.layout is not None and self.layout.ring_m is not None
         if ring:  # entering edge i, a vehicle gets route r{i} again: it goes round forever
             adds += [("route", {"id": f"r{i}", "edges": " ".join(_ring_route(i))}) for i in range(RING_EDGES)]

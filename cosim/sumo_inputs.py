@@ -187,6 +187,8 @@ class Traffic:
     grid or the user's network; fill_veh_per_km: vehicles per km of road (all lanes) placed at t = 0
     on a straight road, ring or highway. vtypes: the mix of SUMO vehicle types (a type defined in the
     user's files is used as defined, else the vehicle class of that name with SUMO's defaults).
+    action_step_s: how often the generated types' drivers decide (SUMO's actionStepLength, s; None:
+    every step, SUMO's default); 1 s makes SUMO's step about 3 times cheaper on a busy highway.
     Generated vehicles depart until until_s (s, the run's duration).
     """
 
@@ -195,6 +197,7 @@ class Traffic:
     random_trips_vph: float = 0.0
     fill_veh_per_km: float = 0.0
     vtypes: tuple[VTypeShare, ...] = (VTypeShare("passenger", 0.9), VTypeShare("truck", 0.1))
+    action_step_s: float | None = None
     until_s: float = 3600.0
 
     @property
@@ -210,6 +213,8 @@ class Traffic:
                 raise InputError(f"traffic.{name}: {value!r} is not allowed; it must be >= 0")
             if value and road not in kinds:
                 raise InputError(f"traffic.{name}: not on a {road!r} road; only on {', '.join(kinds)}")
+        if self.action_step_s is not None and not (_finite(self.action_step_s) and self.action_step_s > 0):
+            raise InputError(f"traffic.action_step_s: {self.action_step_s!r} is not allowed; it must be > 0")
         if not (_finite(self.until_s) and self.until_s > 0):
             raise InputError(f"traffic.until_s: {self.until_s!r} is not allowed; it must be > 0")
         if not self.vtypes:

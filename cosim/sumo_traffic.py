@@ -3,7 +3,8 @@
 - **Vehicle types**: each ``Traffic.vtypes`` id that the user's files do not define is written as
   ``<vType id=X vClass=X/>`` (SUMO's defaults of that class: car-following model Krauss, its speed
   factor distribution, length, accelerations); the mix is the vTypeDistribution ``cosim.mix``, so
-  each vehicle's type is drawn by SUMO from the run seed.
+  each vehicle's type is drawn by SUMO from the run seed. ``action_step_s`` sets the written types'
+  actionStepLength.
 - **Flows** (straight road, highway): ``flow_vph`` enters at the road's start, one flow per lane
   with ``flow_vph / lanes`` each, with exponentially distributed time gaps (SUMO's
   ``period="exp(rate)"``), departing at the best safe speed (``departSpeed="max"``). On the highway
@@ -57,7 +58,8 @@ def vtype_entries(traffic: Traffic, defined: set[str]) -> list:
         if t.id not in VCLASSES:
             raise InputError(f"traffic.vtypes: {t.id!r} is neither a vType of the route or additional "
                              f"files nor a SUMO vehicle class ({', '.join(VCLASSES)})")
-        out.append(("vType", {"id": t.id, "vClass": t.id}))
+        step = {} if traffic.action_step_s is None else {"actionStepLength": f"{traffic.action_step_s!r}"}
+        out.append(("vType", {"id": t.id, "vClass": t.id, **step}))
     out.append(("vTypeDistribution", {"id": MIX, "vTypes": " ".join(t.id for t in traffic.vtypes),
                                       "probabilities": " ".join(f"{t.share!r}" for t in traffic.vtypes)}))
     return out
