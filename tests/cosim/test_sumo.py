@@ -1,22 +1,25 @@
-"""SUMO adapter against real libsumo (one simulation at a time; libsumo restarts in one process)."""
+"""SUMO adapter on the built-in straight road and ring, against real libsumo (one simulation at a
+time; libsumo restarts in one process)."""
+from pathlib import Path
 
 import libsumo
 import numpy as np
 import pytest
 
-from cosim.sumo import SumoSim, VehicleStart, VehicleType
+from cosim.sumo import Road, Simulation, SumoSim, VehicleStart, VehicleType
 
 VT = VehicleType(length_m=4.5, min_gap_m=2.0, a_max_mps2=5.0, v_max_mps=36.0)
+REFERENCE = Path(__file__).parent.parent / "data" / "sumo_straight_f90ba51.npz"
 
 
 @pytest.fixture
 def sim(tmp_path):
-    """sim(road, length_m, [(id, x_m, v_mps), ...], step_s=0.1, **kw): an open SumoSim, closed after."""
+    """sim(road, length_m, [(id, x_m, v_mps), ...], step_s=0.1, **kw): an open Simulation, closed after."""
     opened = []
 
     def make(road, length_m, starts, step_s=0.1, **kw):
-        opened.append(SumoSim(tmp_path / "run", road, length_m, VT,
-                              [VehicleStart(*s) for s in starts], step_s, **kw))
+        opened.append(Simulation(tmp_path / "run", Road(road, length_m), VT,
+                                 [VehicleStart(*s) for s in starts], step_s, **kw))
         return opened[-1]
 
     yield make
@@ -27,8 +30,8 @@ def sim(tmp_path):
 def _step(s, u):
     """One step with commands u; the truth before and after and the collisions."""
     before = s.truth()
-    collisions = s.step(np.asarray(u, dtype=float))
-    return before, s.truth(), collisions
+    events = s.step(np.asarray(u, dtype=float))
+    return before, s.truth(), events.collisions
 
 
 def test_vehicles_start_exactly_where_and_as_fast_as_given(sim, tmp_path, capfd):
@@ -36,10 +39,15 @@ def test_vehicles_start_exactly_where_and_as_fast_as_given(sim, tmp_path, capfd)
     s = sim("straight", 1000.0, starts)
     t = s.truth()
     assert s.ids == [i for i, _, _ in starts]
-    assert t.t_s == 0.0
+    assert t.t_s == 0.0 and t.present.all()
+    assert s.events.departed == s.ids and s.frames == [0] * 60
     assert t.x_m.tolist() == [x for _, x, _ in starts]
     assert t.v_mps.tolist() == [v for _, _, v in starts]
     assert t.a_mps2.tolist() == [0.0] * 60
+    assert t.edge == ["e0"] * 60 and t.lane.tolist() == [0] * 60
+    np.testing.assert_allclose(t.pos_x_m, t.x_m, atol=1e-9)  # the road runs along +x from the origin
+    np.testing.assert_allclose(t.pos_y_m, -1.6, atol=1e-9)  # the lane's centre
+    assert t.heading_deg.tolist() == [90.0] * 60  # east
     assert libsumo.lane.getLength("e0_0") == 1000.0
     assert (tmp_path / "run" / "road.net.xml").is_file()
     s.step(np.zeros(60))
@@ -51,7 +59,7 @@ def test_the_road_network_is_built_once_per_road_and_copied_from_the_cache(tmp_p
     cache = tmp_path / "cache" / "v2x-cosim" / "sumo-net"
     runs = {}
     for name, road, length_m in (("a", "straight", 1000.0), ("b", "straight", 1000.0), ("c", "ring", 1000.0)):
-        with SumoSim(tmp_path / name, road, length_m, VT, [VehicleStart("v1", 100.0, 10.0)], 0.1) as s:
+        with Simulation(tmp_path / name, Road(road, length_m), VT, [VehicleStart("v1", 100.0, 10.0)], 0.1) as s:
             s.step(np.zeros(1))
             runs[name] = ((tmp_path / name / "road.net.xml").read_bytes(), s.truth().x_m.tolist())
         assert len(list(cache.iterdir())) == (1 if name != "c" else 2)  # one network per road
@@ -81,8 +89,30 @@ def test_sumo_applies_the_commanded_acceleration_ballistically(sim, v0, u, v_exp
         assert after.a_mps2[0] == pytest.approx(u[-1], abs=1e-9)
 
 
+def _follow(t_s: float, truth) -> np.ndarray:
+    """The closed loop of the reference run: the leader on a sine, followers on a gap law."""
+    gap = np.nan_to_num(truth.gap_m, nan=1e9)
+    u = np.clip(0.3 * (gap - 25.0) + 0.8 * np.nan_to_num(truth.rel_speed_mps), -5.0, 3.0)
+    u[0] = 2.0 * np.sin(2 * np.pi * t_s / 8.0)
+    return u
+
+
+def test_the_straight_road_reproduces_the_one_dimensional_adapter(sim):
+    """tests/data/sumo_straight_f90ba51.npz was recorded with the adapter of commit f90ba51 (gaps
+    from sorted 1-D positions) in this closed loop; positions, speeds, accelerations and gaps (now
+    from getLeader) agree to 1e-9 over 40 s."""
+    ref = np.load(REFERENCE)
+    s = sim("straight", 3000.0, [(f"v{i + 1}", 900.0 - 31.0 * i, 24.0 - 0.5 * i) for i in range(5)], seed=3)
+    for k in range(len(ref["t_s"])):
+        t = s.truth()
+        assert t.t_s == ref["t_s"][k]
+        for key in ("x_m", "v_mps", "a_mps2", "gap_m", "rel_speed_mps"):
+            np.testing.assert_allclose(getattr(t, key), ref[key][k], rtol=0, atol=1e-9, err_msg=f"{key} at {t.t_s}")
+        s.step(_follow(t.t_s, t))
+
+
 def test_gap_and_relative_speed_are_bumper_to_bumper_to_the_vehicle_ahead(sim):
-    # given out of road order on purpose: the vehicle ahead is found by position
+    # given out of road order on purpose: the vehicle ahead is found by SUMO
     s = sim("straight", 500.0, [("v3", 150.0, 25.0), ("v1", 200.0, 20.0), ("v2", 190.0, 18.0)])
     t = s.truth()
     assert t.leader == ["v2", None, "v1"]
@@ -93,17 +123,32 @@ def test_gap_and_relative_speed_are_bumper_to_bumper_to_the_vehicle_ahead(sim):
     assert leader == "v1" and dist + VT.min_gap_m == pytest.approx(t.gap_m[2])
 
 
-def test_ring_positions_unwrap_over_laps(sim):
+def test_no_leader_beyond_the_sensing_range(sim):
+    s = sim("straight", 2000.0, [("v1", 700.0, 20.0), ("v2", 200.0, 20.0), ("v3", 100.0, 20.0)],
+            sensing_range_m=495.0)
+    t = s.truth()  # v2 sees v1 at 495.5 m: out of range; v3 sees v2 at 95.5 m
+    assert t.leader == [None, None, "v2"]
+    np.testing.assert_allclose(t.gap_m, [np.nan, np.nan, 95.5])
+
+
+def test_ring_positions_unwrap_over_laps_and_the_leader_is_found_round_the_ring(sim):
     s = sim("ring", 200.0, [("v1", 190.0, 20.0), ("v2", 120.0, 20.0), ("v3", 3.0, 20.0)])
     for _ in range(250):  # 25 s at 20 m/s: 500 m, two and a half laps
         _step(s, [0.0, 0.0, 0.0])
     t = s.truth()
     np.testing.assert_allclose(t.x_m, [690.0, 620.0, 503.0], atol=1e-6)
-    assert t.leader == ["v3", "v1", "v2"]
+    assert t.leader == ["v3", "v1", "v2"]  # v1, the front of the platoon, senses its last vehicle
     np.testing.assert_allclose(t.gap_m, [200 - 187 - 4.5, 70 - 4.5, 117 - 4.5], atol=1e-6)
+    # counter-clockwise round the origin: the lane centre is 1.6 m outside the circle (32 chords)
+    np.testing.assert_allclose(np.hypot(t.pos_x_m, t.pos_y_m), 200 / (2 * np.pi) + 1.6, atol=0.2)
 
 
-def test_a_collision_is_detected_and_the_run_goes_on(sim, capfd):
+def test_alone_on_the_ring_a_vehicle_has_no_leader(sim):
+    s = sim("ring", 300.0, [("v1", 10.0, 20.0)])
+    assert s.truth().leader == [None] and np.isnan(s.truth().gap_m[0])
+
+
+def test_a_collision_is_reported_once_and_the_run_goes_on(sim, capfd):
     s = sim("straight", 500.0, [("v1", 100.0, 20.0), ("v2", 93.0, 20.0)])
     for _ in range(20):
         before, after, collisions = _step(s, [-5.0, 3.0])
@@ -111,19 +156,22 @@ def test_a_collision_is_detected_and_the_run_goes_on(sim, capfd):
             break
     assert [(c.collider, c.victim, c.kind) for c in collisions] == [("v2", "v1", "collision")]
     assert collisions[0].t_s == after.t_s and after.gap_m[1] < 0 <= before.gap_m[1]
-    _, later, _ = _step(s, [0.0, 0.0])  # "warn": both stay on the road
-    assert not np.isnan(later.x_m).any()
+    _, later, again = _step(s, [0.0, 0.0])  # "warn": both stay on the road, still overlapping
+    assert later.present.all() and later.gap_m[1] < 0 and again == []
     assert capfd.readouterr() == ("", "")  # SUMO's collision warning is silenced
 
 
-def test_removed_or_arrived_vehicles_read_as_nan(sim):
+def test_arrived_and_removed_vehicles_are_reported_and_absent(sim):
     s = sim("straight", 120.0, [("v1", 118.0, 30.0), ("v2", 60.0, 10.0), ("v3", 54.0, 30.0)],
             collision_action="remove")
-    collided = [c for _ in range(3) for c in _step(s, [0.0, 0.0, 0.0])[2]]
+    events = [s.step(np.zeros(3)) for _ in range(3)]
     t = s.truth()
-    assert [(c.collider, c.victim) for c in collided] == [("v3", "v2")]
-    assert np.isnan(t.x_m).all() and t.leader == [None, None, None]  # v1 drove off the end
-    s.step(np.zeros(3))  # commands for absent vehicles are ignored
+    assert [(c.collider, c.victim) for e in events for c in e.collisions] == [("v3", "v2")]
+    # in the first step v1 drives off the end, v3 hits v2 and both are removed
+    assert sorted(events[0].arrived) == ["v1", "v2", "v3"] and events[0].t_s == pytest.approx(0.1)
+    assert not t.present.any() and np.isnan(t.x_m).all() and t.leader == [None, None, None]
+    assert t.lane.tolist() == [-1] * 3 and t.edge == [None] * 3
+    s.step(np.full(3, np.nan))  # commands for absent vehicles are ignored
 
 
 def test_step_of_10_ms(sim):
@@ -142,9 +190,16 @@ def test_one_simulation_per_process(sim):
         sim("straight", 500.0, [("v1", 100.0, 10.0)])
 
 
+def test_sumosim_is_the_built_in_road_case_with_collisions_from_step(tmp_path):
+    with SumoSim(tmp_path, "straight", 500.0, VT, [VehicleStart("v1", 100.0, 20.0), VehicleStart("v2", 94.0, 25.0)],
+                 0.1, seed=1) as s:
+        collisions = [c for _ in range(20) for c in s.step(np.zeros(2))]
+        assert [(c.collider, c.victim) for c in collisions] == [("v2", "v1")]
+
+
 @pytest.mark.parametrize("kw, message", [
     ({"road": "loop"}, "road.kind: 'loop' is not one of straight, ring, highway, grid, sumo"),
-    ({"length_m": 0.0}, "length_m: 0.0 is not allowed"),
+    ({"length_m": 0.0}, "road.length_m: 0.0 is not allowed"),
     ({"step_s": 0.0}, "step_s: 0.0 is not allowed"),
     ({"step_s": 0.0005}, "step_s: 0.0005 is not allowed; it must be a positive multiple of 0.001 s"),
     ({"collision_action": "stop"}, "collision_action: 'stop' is not one of warn, teleport, remove"),
@@ -158,9 +213,9 @@ def test_one_simulation_per_process(sim):
 ])
 def test_bad_input_is_a_clear_error(tmp_path, monkeypatch, kw, message):
     monkeypatch.delenv("DISPLAY", raising=False)
-    args = {"road": "straight", "length_m": 500.0, "step_s": 0.1,
-            "vehicles": [("v1", 100.0, 5.0)], **kw}
-    args["vehicles"] = [VehicleStart(*v) for v in args["vehicles"]]
+    args = {"road": "straight", "length_m": 500.0, "step_s": 0.1, "vehicles": [("v1", 100.0, 5.0)], **kw}
+    road = Road(args.pop("road"), args.pop("length_m"))
+    vehicles = [VehicleStart(*v) for v in args.pop("vehicles")]
     with pytest.raises(ValueError) as err:
-        SumoSim(tmp_path, vtype=VT, **args)
-    assert message in str(err.value)
+        Simulation(tmp_path, road, VT, vehicles, args.pop("step_s"), **args)
+    assert message in str(err.value) and "\n" not in str(err.value)
