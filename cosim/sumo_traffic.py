@@ -16,8 +16,8 @@
   vehicles of a lane that depart at t = 0, nor between them (a platoon starts unbroken); slots
   whose vehicle would not fit on its edge are skipped. On the ring the fill goes round forever.
 - **Random trips** (grid, the user's network): ``randomTrips.py`` with ``--insertion-rate``
-  ``random_trips_vph``, ``--random-depart``, the run seed, routes checked by duarouter
-  (``--validate``), between edges that allow passenger cars.
+  ``random_trips_vph``, ``--random-depart``, the run seed, between edges that allow passenger cars,
+  each checked for a route by duarouter (``--validate``); SUMO routes them as they depart.
 """
 from __future__ import annotations
 
@@ -145,8 +145,8 @@ def random_trips(path: Path, net: Path, traffic: Traffic, begin_s: float, seed: 
     home = sumo_home()
     if home is None:
         raise FileNotFoundError("randomTrips.py needs the eclipse-sumo package: pip install 'eclipse-sumo>=1.20'")
-    raw = path.with_name(path.stem + ".raw.xml")
-    cmd = [sys.executable, str(home / "tools" / "randomTrips.py"), "-n", str(net), "-o", str(raw),
+    raw, routes = path.with_name("randomtrips.trips.xml"), path.with_name("randomtrips.rou.xml")
+    cmd = [sys.executable, str(home / "tools" / "randomTrips.py"), "-n", str(net), "-o", str(raw), "-r", str(routes),
            "--seed", str(seed), "-b", f"{begin_s!r}", "-e", f"{begin_s + traffic.until_s!r}",
            "--insertion-rate", f"{traffic.random_trips_vph!r}", "--random-depart", "--validate",
            "--vclass", "passenger", "--prefix", "trip.",
@@ -156,9 +156,9 @@ def random_trips(path: Path, net: Path, traffic: Traffic, begin_s: float, seed: 
     if proc.returncode != 0 or not raw.is_file():
         last = (proc.stderr.strip().splitlines() or ["no output"])[-1]
         raise InputError(f"traffic.random_trips_vph: randomTrips.py failed on {net}: {last}")
-    tree = ET.parse(raw)
-    for vehicle in tree.getroot().iter("vehicle"):
-        vehicle.set("type", MIX)
+    tree = ET.parse(raw)  # checked trips (from, to): SUMO routes them as they depart
+    for trip in tree.getroot().iter("trip"):
+        trip.set("type", MIX)
     tree.write(path, encoding="utf-8", xml_declaration=True)
-    for leftover in path.parent.glob(raw.stem + "*"):
+    for leftover in path.parent.glob("randomtrips.*"):
         leftover.unlink()
