@@ -327,9 +327,11 @@ class Simulation:
         late = np.flatnonzero(~self._departed & (self._depart_s <= t + 1e-9))
         if len(late):
             p = self._placements[late[0]]
+            why = ("it waits: SUMO refused the insertion, e.g. by a limit of the configuration or road.sumo_args"
+                   if p.start.id in sim.getPendingVehicles() else "SUMO dropped it")
             raise InputError(f"vehicles: {p.start.id!r}: SUMO did not insert it at t = {p.start.depart_s:g} s "
                              f"on lane {p.lane} of edge {p.route[p.edge_index]!r} at {p.pos_m:g} m "
-                             f"with {p.start.v_mps:g} m/s")
+                             f"with {p.start.v_mps:g} m/s ({why})")
         self._events = Events(t, mine, [v for v in arrived if v in index],
                               [v for v in sim.getStartingTeleportIDList() if v in index], collisions,
                               bg_departed, bg_arrived)
@@ -852,10 +854,10 @@ def _captured():
 def _one_line(err: Exception, captured: list[str]) -> str:
     """SUMO's error message (and what it printed) as one line."""
     lines = [line.strip() for text in (str(err), *captured) for line in text.splitlines()]
-    seen, out = set(), []
+    seen, out = set(), ""
     for line in lines:
         line = line.removeprefix("Error: ")
         if line and line not in seen and not line.startswith("Quitting"):
             seen.add(line)
-            out.append(line)
-    return "; ".join(out) or type(err).__name__
+            out += (" " if out.endswith(":") else "; " if out else "") + line
+    return out or type(err).__name__
