@@ -62,6 +62,8 @@ COLLISION_ACTIONS = ("warn", "teleport", "remove")
 RING_LAPS = 2  # a ring vehicle's route runs this many laps ahead, so getLeader sees round the ring
 VTYPE = "automaton"
 LANE_CHANGE_MODE = {"off": 0}  # "sumo": SUMO's default mode is left alone
+BACKGROUND_COLOUR = (255, 255, 255, 255)  # sumo-gui: background vehicles white
+RECEIVED_COLOUR = (255, 0, 255, 255)  # sumo-gui: a ring round a vehicle that received a message
 CONTROLLED_VARS = (tc.VAR_SPEED, tc.VAR_ACCELERATION, tc.VAR_DISTANCE, tc.VAR_LANE_INDEX, tc.VAR_ROAD_ID,
                    tc.VAR_LANEPOSITION, tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_LEADER)
 OPTIONS = ("--step-method.ballistic", "true", "--collision.mingap-factor", "0", "--no-step-log",
@@ -502,12 +504,16 @@ class Simulation:
     # ---------------------------------------------------------------- GUI
 
     def show(self, modes: Sequence[int | None], receivers: Iterable[str] = ()) -> None:
-        """sumo-gui only: colour the controlled vehicles by automaton mode (1..6; None keeps the
-        colour) and flash a ring round the vehicles that received a V2X message in this step."""
+        """sumo-gui only (call once per step): colour the controlled vehicles by automaton mode
+        (1..6 in the colours of ``cosim.plots.domains.MODE_COLOURS``; None keeps the colour), the
+        background vehicles that appeared in the last step white, and flash a magenta ring round the
+        vehicles that received a V2X message in this step."""
         if self._api is libsumo:
             return
         from cosim.plots.domains import MODE_COLOURS
         veh = self._api.vehicle
+        for vid in self._events.background_departed:
+            veh.setColor(vid, BACKGROUND_COLOUR)
         for vid, mode, present in zip(self.ids, modes, self._truth.present.tolist()):
             if present and mode is not None:
                 colour = _rgba(MODE_COLOURS[int(mode) - 1])
@@ -515,13 +521,13 @@ class Simulation:
                     veh.setColor(vid, colour)
                     self._colours[vid] = colour
         for vid in receivers:
-            veh.highlight(vid, (255, 255, 255, 255), -1, 160, max(3 * self._step_s, 0.3), 0)
+            veh.highlight(vid, RECEIVED_COLOUR, -1, 200, max(3 * self._step_s, 0.3), 0)
 
-    def screenshot(self, path: Path, width: int = 1600, height: int = 900) -> None:
-        """sumo-gui only: save the view as an image after the next step."""
+    def screenshot(self, path: Path) -> None:
+        """sumo-gui only: save the view (1280 x 720 pixels) as an image, written during the next step."""
         if self._api is libsumo:
             raise RuntimeError("screenshot: only with gui=True")
-        self._api.gui.screenshot("View #0", str(path), width, height)
+        self._api.gui.screenshot("View #0", str(path))
 
     def close(self) -> None:
         """End the simulation (idempotent)."""
@@ -714,7 +720,7 @@ class _Inputs:
                 "--step-length", f"{step_s:.3f}", "--seed", str(seed), "--collision.action", collision_action,
                 *OPTIONS]
         if gui:
-            cmd += ["--start", "--quit-on-end"]
+            cmd += ["--start", "--quit-on-end", "--window-size", "1280,720", "--window-pos", "0,0"]
         return cmd + list(self.road.sumo_args)
 
     def _traffic_files(self, traffic: Traffic, placements: list[_Placement], seed: int,
