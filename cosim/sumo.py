@@ -219,7 +219,7 @@ class Simulation:
         """Frame id per controlled vehicle: vehicles with the same id measure x_m along one route."""
         cmd = files.command(self._placements, traffic, step_s, seed, collision_action, gui)
         self._begin_s = files.begin_s
-        self._start(cmd, gui, run_dir)
+        self._start(cmd, gui)
         try:
             self._init_state()
         except BaseException:
@@ -228,7 +228,7 @@ class Simulation:
 
     # ---------------------------------------------------------------- start and step
 
-    def _start(self, cmd: list[str], gui: bool, run_dir: Path) -> None:
+    def _start(self, cmd: list[str], gui: bool) -> None:
         if gui:
             import traci
             self._api = traci
@@ -380,7 +380,7 @@ class Simulation:
             x, y = r[tc.VAR_POSITION]
             state[i] = r[tc.VAR_SPEED], r[tc.VAR_ACCELERATION], r[tc.VAR_DISTANCE], x, y, r[tc.VAR_ANGLE], np.nan
             lane[i], edge[i] = r[tc.VAR_LANE_INDEX], r[tc.VAR_ROAD_ID]
-            lid, g = r[tc.VAR_LEADER]
+            lid, g = r[tc.VAR_LEADER] or ("", -1.0)  # TraCI's legacy form: None for no leader
             if lid and lid != ids[i]:
                 g += self._vtype.min_gap_m
                 if g <= self._range:
@@ -664,12 +664,10 @@ class _Inputs:
             raise InputError(f"{who} lane={s.lane}: edge {edge!r} has {len(lanes)} lane(s), 0..{len(lanes) - 1}")
         if not lanes[s.lane].allows("passenger"):
             raise InputError(f"{who} lane={s.lane}: lane {lanes[s.lane].id!r} does not allow passenger cars")
-        if s.lane_change != "off":
-            return
+        if s.lane_change != "off" or (self.layout is not None and self.layout.ring_m is not None):
+            return  # (every lane of the ring leads round it)
         keep = {s.lane}
         for a, b in zip(route[index:], route[index + 1:]):
-            if self.layout is not None and self.layout.ring_m is not None:
-                break  # every lane of the ring leads round it
             nxt = {c.to_lane for c in self.net.links[(a, b)] if c.from_lane in keep}
             if not nxt:
                 raise InputError(f"{who} lane={s.lane}: with lane_change = 'off' it keeps lane(s) "
@@ -729,8 +727,7 @@ class _Inputs:
         if not traffic.generated:
             return []
         types = self.run_dir / "traffic.add.xml"
-        write_xml(types, "additional", vtype_entries(traffic, self.demand.vtypes if self.route_files
-                                                     or self.additional_files else set()))
+        write_xml(types, "additional", vtype_entries(traffic, self.demand.vtypes))
         add_files.append(types)
         out = []
         if self.layout is not None and (traffic.flow_vph or traffic.ramp_flow_vph or traffic.fill_veh_per_km):
