@@ -219,3 +219,16 @@ def test_a_sumocfg_keeps_its_begin_and_the_run_sets_step_and_seed(tmp_path):
             events = sim.step(np.zeros(1))
         assert events.departed == ["c"] and events.t_s == pytest.approx(2.0)
         assert sim.truth().x_m[0] == 50.0 and sim.truth().edge == ["s1"]
+
+
+def test_the_worked_example_of_the_docs_runs(tmp_path, monkeypatch):
+    import contextlib
+    import io
+    import re
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "scenarios.md").read_text()
+    code = re.search(r"## A worked example.*?```python\n(.*?)```", doc, re.S).group(1)
+    monkeypatch.chdir(tmp_path)
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        exec(code, {})
+    assert out.getvalue().startswith("['s2', 's2', 's2', 's2']")
