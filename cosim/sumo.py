@@ -53,7 +53,6 @@ from cosim.sumo_traffic import MIX, Occupied, random_trips, vtype_entries, write
 
 with redirect_stdout(StringIO()):  # libsumo prints a pyarrow version warning on import
     import libsumo
-from traci import constants as tc
 
 __all__ = ["Collision", "Events", "InputError", "Road", "Simulation", "Snapshot", "SumoSim", "Tracked",
            "Traffic", "Truth", "VehicleStart", "VehicleType", "VTypeShare"]
@@ -64,8 +63,6 @@ VTYPE = "automaton"
 LANE_CHANGE_MODE = {"off": 0}  # "sumo": SUMO's default mode is left alone
 BACKGROUND_COLOUR = (255, 255, 255, 255)  # sumo-gui: background vehicles white
 RECEIVED_COLOUR = (255, 0, 255, 255)  # sumo-gui: a ring round a vehicle that received a message
-CONTROLLED_VARS = (tc.VAR_SPEED, tc.VAR_ACCELERATION, tc.VAR_DISTANCE, tc.VAR_LANE_INDEX, tc.VAR_ROAD_ID,
-                   tc.VAR_LANEPOSITION, tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_LEADER)
 OPTIONS = ("--step-method.ballistic", "true", "--collision.mingap-factor", "0", "--no-step-log",
            "--no-warnings", "--duration-log.disable", "--xml-validation", "never",
            "--xml-validation.net", "never", "--xml-validation.routes", "never")
@@ -251,11 +248,11 @@ class Simulation:
 
     def _init_state(self) -> None:
         api = self._api
-        self._leader_param = {tc.VAR_LEADER: self._range} if api is libsumo else {tc.VAR_LEADER: ("d", self._range)}
         if abs(api.simulation.getTime() - self._begin_s) > 1e-9:
             raise RuntimeError(f"SUMO began at {api.simulation.getTime()} s, not at {self._begin_s} s")
         n = len(self.ids)
         self._departed = np.zeros(n, dtype=bool)
+        self._on_road: list[int] = []  # departed and not arrived, in departure order
         self._x0 = np.array([p.x0_m for p in self._placements])
         self._depart_s = np.array([p.start.depart_s for p in self._placements])
         self._colliding: set[tuple[str, str]] = set()
@@ -321,7 +318,10 @@ class Simulation:
             if (c.collider, c.victim) not in self._colliding:
                 collisions.append(Collision(t, c.collider, c.victim, c.type))
         self._colliding = pairs  # SUMO repeats a collision every step while the vehicles overlap
-        self._results = api.vehicle.getAllSubscriptionResults()
+        for vid in arrived:
+            i = index.get(vid)
+            if i is not None:
+                self._on_road.remove(i)
         self._route_tables.clear()
         self._truth = self._read(t)
         for vid in mine:
@@ -344,12 +344,12 @@ class Simulation:
     def _on_depart(self, vid: str) -> None:
         i = self._index[vid]
         self._departed[i] = True
+        self._on_road.append(i)
         veh = self._api.vehicle
         veh.setSpeedMode(vid, 0)
         mode = LANE_CHANGE_MODE.get(self._placements[i].start.lane_change)
         if mode is not None:
             veh.setLaneChangeMode(vid, mode)
-        veh.subscribe(vid, CONTROLLED_VARS, parameters=self._leader_param)
 
     def _check_inserted(self, vid: str, t: float) -> None:
         """A controlled vehicle that appears overlapping another vehicle is bad input."""
@@ -365,38 +365,39 @@ class Simulation:
                              f"(bumper-to-bumper gap {gap:.2f} m on edge {self._truth.edge[i]!r})")
 
     def _read(self, t: float) -> Truth:
-        n, res, ids = len(self.ids), self._results, self.ids
+        """The controlled vehicles' state, read with getters: on SUMO 1.28 a value costs about 1 us
+        that way against 2.4 us by subscription (1.6 us of it inside SUMO's step)."""
+        n, ids, g = len(self.ids), self.ids, self._get
         state = np.full((n, 7), np.nan)
         lane = np.full(n, -1, dtype=np.int64)
         edge: list[str | None] = [None] * n
         leader: list[str | None] = [None] * n
+        code = np.full(n, -1, dtype=np.int64)
         present = np.zeros(n, dtype=bool)
-        ahead = []
-        for i in np.flatnonzero(self._departed).tolist():
-            r = res.get(ids[i])
-            if r is None or r[tc.VAR_LANE_INDEX] < 0:  # arrived or removed, or teleporting
+        codes, min_gap, reach = self._edge_code, self._vtype.min_gap_m, self._range
+        for i in self._on_road:
+            vid = ids[i]
+            lane_id = g.lane_id(vid)
+            if not lane_id:  # teleporting
                 continue
             present[i] = True
-            x, y = r[tc.VAR_POSITION]
-            state[i] = r[tc.VAR_SPEED], r[tc.VAR_ACCELERATION], r[tc.VAR_DISTANCE], x, y, r[tc.VAR_ANGLE], np.nan
-            lane[i], edge[i] = r[tc.VAR_LANE_INDEX], r[tc.VAR_ROAD_ID]
-            lid, g = r[tc.VAR_LEADER] or ("", -1.0)  # TraCI's legacy form: None for no leader
-            if lid and lid != ids[i]:
-                g += self._vtype.min_gap_m
-                if g <= self._range:
-                    leader[i] = lid
-                    state[i, 6] = g
-                    ahead.append(i)
+            e, k = lane_id.rsplit("_", 1)
+            edge[i], lane[i], code[i] = e, int(k), codes[e]
+            lid, gap = g.leader(vid, reach) or ("", -1.0)  # TraCI's legacy form: None for no leader
+            gap += min_gap
+            if lid and lid != vid and gap <= reach:
+                leader[i] = lid
+            else:
+                gap = np.nan
+            state[i] = g.speed(vid), g.acceleration(vid), g.distance(vid), *g.position(vid), g.angle(vid), gap
         v = state[:, 0]
         rel = np.full(n, np.nan)
-        for i in ahead:
-            r = res.get(leader[i])
-            v_ahead = r[tc.VAR_SPEED] if r is not None else self._api.vehicle.getSpeed(leader[i])
-            rel[i] = v_ahead - v[i]
-        code = self._edge_code
-        codes = np.array([code[e] if e is not None else -1 for e in edge], dtype=np.int64)
+        for i, lid in enumerate(leader):
+            if lid is not None:
+                j = self._index.get(lid)
+                rel[i] = (v[j] if j is not None and present[j] else g.speed(lid)) - v[i]
         return Truth(t, present, self._x0 + state[:, 2], v, state[:, 1], state[:, 6], rel, leader, lane, edge,
-                     codes, state[:, 3], state[:, 4], state[:, 5])
+                     code, state[:, 3], state[:, 4], state[:, 5])
 
     # ---------------------------------------------------------------- background vehicles
 
@@ -410,10 +411,7 @@ class Simulation:
             self._tracked[vid] = None
 
     def tracked(self) -> Tracked:
-        """State of the tracked background vehicles now.
-
-        Read with getters: for a few hundred vehicles they cost less than subscriptions (1.5 us per
-        value against 2.4 us, of which 1.6 us inside SUMO's step, on SUMO 1.28)."""
+        """State of the tracked background vehicles now (read with getters, as in ``_read``)."""
         g = self._get
         lane_ids = [(v, g.lane_id(v)) for v in self._tracked]
         ids = [v for v, lane in lane_ids if lane]  # none while teleporting
@@ -476,7 +474,7 @@ class Simulation:
                 veh = self._api.vehicle
                 codes, rel = self._route_plan(tuple(veh.getRoute(vid)), veh.getRouteIndex(vid), t.edge[i],
                                               int(t.lane[i]))
-                table[codes] = float(t.x_m[i]) - self._results[vid][tc.VAR_LANEPOSITION] + rel
+                table[codes] = float(t.x_m[i]) - self._get.lane_position(vid) + rel
             self._route_tables[i] = table
         return table[np.asarray(edge_code, dtype=np.int64)] + np.asarray(lane_pos_m, dtype=float)
 
@@ -549,7 +547,7 @@ class _Getters:
 
     NAMES = {"position": "getPosition", "angle": "getAngle", "speed": "getSpeed", "acceleration": "getAcceleration",
              "lane_position": "getLanePosition", "distance": "getDistance", "lane_id": "getLaneID",
-             "lane_index": "getLaneIndex", "road_id": "getRoadID", "type_id": "getTypeID"}
+             "lane_index": "getLaneIndex", "road_id": "getRoadID", "type_id": "getTypeID", "leader": "getLeader"}
 
     def __init__(self, api, raw: bool = True):
         for name, getter in self.NAMES.items():
