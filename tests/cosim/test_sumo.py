@@ -101,14 +101,19 @@ def test_the_straight_road_reproduces_the_one_dimensional_adapter(sim):
     """tests/data/sumo_straight_f90ba51.npz was recorded with the adapter of commit f90ba51 (gaps
     from sorted 1-D positions) in this closed loop; positions, speeds, accelerations and gaps (now
     from getLeader) agree to 1e-9 over 40 s."""
-    ref = np.load(REFERENCE)
+    with np.load(REFERENCE) as data:
+        ref = {k: data[k] for k in data}  # (each access to an npz member decompresses it again)
     s = sim("straight", 3000.0, [(f"v{i + 1}", 900.0 - 31.0 * i, 24.0 - 0.5 * i) for i in range(5)], seed=3)
-    for k in range(len(ref["t_s"])):
+    keys = ("x_m", "v_mps", "a_mps2", "gap_m", "rel_speed_mps")
+    got = {key: [] for key in ("t_s", *keys)}
+    for _ in range(len(ref["t_s"])):
         t = s.truth()
-        assert t.t_s == ref["t_s"][k]
-        for key in ("x_m", "v_mps", "a_mps2", "gap_m", "rel_speed_mps"):
-            np.testing.assert_allclose(getattr(t, key), ref[key][k], rtol=0, atol=1e-9, err_msg=f"{key} at {t.t_s}")
+        for key in got:
+            got[key].append(getattr(t, key))
         s.step(_follow(t.t_s, t))
+    assert got["t_s"] == ref["t_s"].tolist()
+    for key in keys:
+        np.testing.assert_allclose(np.array(got[key]), ref[key], rtol=0, atol=1e-9, err_msg=key)
 
 
 def test_gap_and_relative_speed_are_bumper_to_bumper_to_the_vehicle_ahead(sim):
