@@ -177,7 +177,7 @@ def _cached(tool: str, args: list[str], inputs: list[Path], out: Path) -> None:
         shutil.copyfile(cached, out)
         return
     # relative names, so that the header the tool writes into the network names no folder
-    proc = subprocess.run([binary, *args, "-o", out.name], cwd=out.parent, capture_output=True, text=True)
+    proc = subprocess.run([binary, *args, "-o", out.name], cwd=out.parent, capture_output=True, text=True, check=False)
     if proc.returncode != 0:
         raise RuntimeError(f"{tool} failed in {out.parent}: {proc.stderr.strip()}")
     try:  # a unique name renamed into place: concurrent runs never see a partial file

@@ -42,20 +42,21 @@ from contextlib import contextmanager, redirect_stdout
 from dataclasses import dataclass
 from io import StringIO
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
 from cosim import roads
 from cosim.roads import RING_EDGES, Layout
-from cosim.sumo_files import Demand, InputError, Network, read_config, read_demand, read_network, write_xml
+from cosim.sumo_files import Demand, InputError, read_config, read_demand, read_network, write_xml
 from cosim.sumo_inputs import BUILT_IN, Road, Traffic, VehicleStart, VehicleType, VTypeShare
-from cosim.sumo_traffic import MIX, Occupied, random_trips, vtype_entries, write_road_traffic
+from cosim.sumo_traffic import Occupied, random_trips, vtype_entries, write_road_traffic
 
 with redirect_stdout(StringIO()):  # libsumo prints a pyarrow version warning on import
     import libsumo
 
 __all__ = ["Collision", "Events", "InputError", "Road", "Simulation", "Snapshot", "SumoSim", "Tracked",
-           "Traffic", "Truth", "VehicleStart", "VehicleType", "VTypeShare"]
+           "Traffic", "Truth", "VTypeShare", "VehicleStart", "VehicleType"]
 
 COLLISION_ACTIONS = ("warn", "teleport", "remove")
 RING_LAPS = 2  # a ring vehicle's route runs this many laps ahead, so getLeader sees round the ring
@@ -545,7 +546,7 @@ class _Getters:
     """The vehicle getters the adapter calls many times per step. With libsumo they are its C
     functions themselves (speed: that skips the Python wrapper around each, 20 % of a call)."""
 
-    NAMES = {"position": "getPosition", "angle": "getAngle", "speed": "getSpeed", "acceleration": "getAcceleration",
+    NAMES: ClassVar[dict[str, str]] = {"position": "getPosition", "angle": "getAngle", "speed": "getSpeed", "acceleration": "getAcceleration",
              "lane_position": "getLanePosition", "distance": "getDistance", "lane_id": "getLaneID",
              "lane_index": "getLaneIndex", "road_id": "getRoadID", "type_id": "getTypeID", "leader": "getLeader"}
 

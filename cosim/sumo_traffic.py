@@ -101,7 +101,7 @@ def _fill(traffic: Traffic, layout: Layout, begin_s: float, occupied: list[Occup
     for j in range(layout.lanes):
         free = _free(layout, [o for o in occupied if o.lane == j])
         first = spacing * (0.5 + j / layout.lanes) % spacing  # lanes staggered
-        for k in range(int(math.ceil(length / spacing)) + 1):
+        for k in range(math.ceil(length / spacing) + 1):
             x = first + k * spacing
             if x < length and free(x):
                 slots.append((x, j, k))
@@ -151,7 +151,7 @@ def random_trips(path: Path, net: Path, traffic: Traffic, begin_s: float, seed: 
            "--insertion-rate", f"{traffic.random_trips_vph!r}", "--random-depart", "--validate",
            "--vclass", "passenger", "--prefix", "trip.",
            "--trip-attributes", 'departLane="best" departSpeed="max"']
-    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=path.parent,
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=path.parent, check=False,
                           env={**os.environ, "SUMO_HOME": str(home)})
     if proc.returncode != 0 or not raw.is_file():
         last = (proc.stderr.strip().splitlines() or ["no output"])[-1]

@@ -1,6 +1,5 @@
 """Bad input to the SUMO adapter is one line (a ValueError) naming the key or file and what is
 wrong; SUMO's own messages never leak as a traceback or console output."""
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -1,6 +1,5 @@
 """Background traffic in the SUMO adapter: generated flows, fill and types, tracked vehicles and
 snapshots, cut-ins, teleports, and the mapping of positions onto a controlled vehicle's route."""
-from pathlib import Path
 
 import libsumo
 import numpy as np
@@ -49,8 +48,7 @@ def test_a_ramp_merge_puts_a_background_vehicle_into_the_platoon(tmp_path):
                        if t.leader[i] is not None and t.leader[i].startswith("flow.ramp")]
             sim.step(follow(t))
         assert cut_in, "no ramp vehicle came between two platoon vehicles"
-        t_s, follower, leader, gap = cut_in[0]
-        assert gap < 130.0 - 4.5  # closer than its platoon leader had been
+        assert cut_in[0][3] < 130.0 - 4.5  # closer than its platoon leader had been
 
 
 def test_a_cut_in_becomes_the_followers_leader_and_it_brakes(tmp_path):
