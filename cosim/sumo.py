@@ -78,7 +78,8 @@ class Truth:
     gap_m: bumper-to-bumper distance to the vehicle ahead (own front to its rear, m), rel_speed_mps:
     its speed minus own (m/s), leader: its id; NaN/None without a vehicle ahead within the sensing
     range. lane: SUMO lane index (0 = rightmost), edge: SUMO edge id (``:``-prefixed inside a
-    junction) and its code (``Simulation.edge_codes``, -1 when absent).
+    junction) and its code (``Simulation.edge_codes``, -1 when absent), lane_pos_m: the front
+    bumper's position on the lane (m; with edge_code what ``along`` maps).
     """
 
     t_s: float
@@ -92,6 +93,7 @@ class Truth:
     lane: np.ndarray
     edge: list[str | None]
     edge_code: np.ndarray
+    lane_pos_m: np.ndarray
     pos_x_m: np.ndarray
     pos_y_m: np.ndarray
     heading_deg: np.ndarray
@@ -369,7 +371,7 @@ class Simulation:
         """The controlled vehicles' state, read with getters: on SUMO 1.28 a value costs about 1 us
         that way against 2.4 us by subscription (1.6 us of it inside SUMO's step)."""
         n, ids, g = len(self.ids), self.ids, self._get
-        state = np.full((n, 7), np.nan)
+        state = np.full((n, 8), np.nan)
         lane = np.full(n, -1, dtype=np.int64)
         edge: list[str | None] = [None] * n
         leader: list[str | None] = [None] * n
@@ -390,7 +392,8 @@ class Simulation:
                 leader[i] = lid
             else:
                 gap = np.nan
-            state[i] = g.speed(vid), g.acceleration(vid), g.distance(vid), *g.position(vid), g.angle(vid), gap
+            state[i] = (g.speed(vid), g.acceleration(vid), g.distance(vid), *g.position(vid), g.angle(vid), gap,
+                        g.lane_position(vid))
         v = state[:, 0]
         rel = np.full(n, np.nan)
         for i, lid in enumerate(leader):
@@ -398,7 +401,7 @@ class Simulation:
                 j = self._index.get(lid)
                 rel[i] = (v[j] if j is not None and present[j] else g.speed(lid)) - v[i]
         return Truth(t, present, self._x0 + state[:, 2], v, state[:, 1], state[:, 6], rel, leader, lane, edge,
-                     code, state[:, 3], state[:, 4], state[:, 5])
+                     code, state[:, 7], state[:, 3], state[:, 4], state[:, 5])
 
     # ---------------------------------------------------------------- background vehicles
 
@@ -475,7 +478,7 @@ class Simulation:
                 veh = self._api.vehicle
                 codes, rel = self._route_plan(tuple(veh.getRoute(vid)), veh.getRouteIndex(vid), t.edge[i],
                                               int(t.lane[i]))
-                table[codes] = float(t.x_m[i]) - self._get.lane_position(vid) + rel
+                table[codes] = float(t.x_m[i] - t.lane_pos_m[i]) + rel
             self._route_tables[i] = table
         return table[np.asarray(edge_code, dtype=np.int64)] + np.asarray(lane_pos_m, dtype=float)
 

@@ -141,6 +141,9 @@ def test_the_grid_is_generated_once_and_a_platoon_crosses_it_turning(tmp_path, m
                 inside += sum(e is not None and e.startswith(":") for e in t.edge)
                 for i, j in _same_lane_gaps(sim, t):
                     assert t.gap_m[i] == pytest.approx(t.x_m[j] - t.x_m[i] - vt.length_m, abs=1e-6)
+                    # the leader's position, mapped onto the follower's route, is the leader's x_m
+                    ahead = sim.along(i, t.edge_code[j:j + 1], t.lane_pos_m[j:j + 1])[0]
+                    assert ahead == pytest.approx(t.x_m[j], abs=1e-6), (t.edge[i], t.edge[j])
                 for vid in sim.step(follow(t, standstill_m=2.0)).arrived:
                     arrived[vid] = sim.truth().t_s
                 if len(arrived) == 4:
