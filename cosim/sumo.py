@@ -417,17 +417,17 @@ class Simulation:
     def tracked(self) -> Tracked:
         """State of the tracked background vehicles now (read with getters, as in ``_read``)."""
         g = self._get
-        lane_ids = [(v, g.lane_id(v)) for v in self._tracked]
-        ids = [v for v, lane in lane_ids if lane]  # none while teleporting
-        lanes = [lane.rsplit("_", 1) for _, lane in lane_ids if lane]
-        pos = np.array([g.position(v) for v in ids], dtype=float).reshape(-1, 2)
-        num = np.array([(g.angle(v), g.speed(v), g.lane_position(v), g.distance(v)) for v in ids],
-                       dtype=float).reshape(-1, 4)
-        x0 = np.array([self._bg_x0[v] for v in ids], dtype=float)
+        rows = [(v, g.lane_id(v), *g.position(v), g.angle(v), g.speed(v), g.lane_position(v), g.distance(v))
+                for v in self._tracked]
+        rows = [r for r in rows if r[1]]  # none while teleporting
+        ids, lanes, *num = zip(*rows) if rows else ((),) * 8
+        parts = [lane.rsplit("_", 1) for lane in lanes]
+        px, py, heading, v, lane_pos, dist = (np.array(c, dtype=float) for c in num)
         code = self._edge_code
-        return Tracked(self._truth.t_s, ids, pos[:, 0], pos[:, 1], num[:, 0], num[:, 1], [e for e, _ in lanes],
-                       np.array([code[e] for e, _ in lanes], dtype=np.int64),
-                       np.array([int(k) for _, k in lanes], dtype=np.int64), num[:, 2], x0 + num[:, 3])
+        x0 = np.array([self._bg_x0[vid] for vid in ids], dtype=float)
+        return Tracked(self._truth.t_s, list(ids), px, py, heading, v, [e for e, _ in parts],
+                       np.array([code[e] for e, _ in parts], dtype=np.int64),
+                       np.array([int(k) for _, k in parts], dtype=np.int64), lane_pos, x0 + dist)
 
     def snapshot(self) -> Snapshot:
         """Every background vehicle present now (getters: meant for a table written about once a second)."""

@@ -182,6 +182,9 @@ def test_along_maps_positions_onto_a_vehicles_remaining_route(tmp_path):
 def test_along_on_a_straight_road_is_the_position_and_absent_vehicles_map_nothing(tmp_path):
     starts = [VehicleStart("a", 600.0, 20.0), VehicleStart("b", 300.0, 20.0, depart_s=5.0)]
     with Simulation(tmp_path, Road("straight", 1000.0, lanes=2), VT, starts, 0.1) as sim:
+        empty = sim.tracked()
+        assert empty.ids == [] and empty.pos_x_m.shape == (0,) and empty.edge_code.shape == (0,)
+        assert sim.snapshot().vehicle == []
         x = np.array([0.0, 123.4, 600.0, 999.0])
         code = sim.edge_codes(["e0"] * 4)
         np.testing.assert_allclose(sim.along(0, code, x), x, atol=1e-9)
