@@ -192,3 +192,17 @@ def test_along_on_a_straight_road_is_the_position_and_absent_vehicles_map_nothin
         for _ in range(30):
             sim.step(np.zeros(2))
         np.testing.assert_allclose(sim.along(0, code, x), x, atol=1e-9)
+
+
+def test_the_fill_of_a_ring_goes_round_and_keeps_clear_of_the_platoon(tmp_path):
+    platoon = [VehicleStart(f"p{i}", (990.0 + 30.0 * i) % 1000.0, 15.0) for i in range(3)]  # across the seam
+    traffic = Traffic(fill_veh_per_km=40.0, until_s=60.0)
+    with Simulation(tmp_path, Road("ring", 1000.0, lanes=2), VT, platoon, 0.1, seed=1, traffic=traffic) as sim:
+        snap = sim.snapshot()
+        lane0 = np.sort(np.mod(snap.x_m[snap.lane == 0], 1000.0))
+        assert len(snap.vehicle) == len(sim.events.background_departed) >= 30
+        # the platoon spans 990 .. 50 m (over the seam): no fill in lane 0 from 960.5 to 75 m
+        assert not np.any((lane0 > 960.5) | (lane0 < 75.0))
+        arrived = [v for _ in range(600) for v in sim.step(follow(sim.truth())).background_arrived]
+        assert arrived == [] and len(sim.snapshot().vehicle) == len(snap.vehicle)
+        assert sim.snapshot().x_m.max() > 1000.0  # x_m unwrapped: they went on round the ring
