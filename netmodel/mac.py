@@ -12,7 +12,9 @@ Timing rules as in ns-3 3.44 ``ChannelAccessManager`` / ``Txop`` (read from its 
   after every frame; two ACs of a station whose backoffs end in the same slot collide
   internally: the higher AC sends, the lower doubles its CW and draws a new backoff
   (IEEE 802.11-2016 §10.22.2.4);
-* bounded queues per AC; a frame older than ``queue_max_delay_s`` is dropped when dequeued.
+* bounded queues per AC; a frame older than ``queue_max_delay_s`` is dropped when dequeued;
+* a node that leaves drops its queued frames (``queue_drop``, reason ``left``); a frame it is
+  sending goes on to its end, and its station does nothing after that.
 """
 
 from __future__ import annotations
@@ -46,11 +48,12 @@ _EPS = 1e-12
 
 @dataclass(slots=True)
 class Pending:
-    """A WSM waiting in an AC queue."""
+    """A WSM waiting in the queue of access category ``ac``."""
 
     wsm: object
     psdu_bytes: int
     enqueued_s: float
+    ac: str
 
 
 class AccessCategory:
@@ -140,11 +143,11 @@ class Station:
     def enqueue(self, ac_name, wsm, psdu_bytes):
         ac, env, trace = self.acs[ac_name], self.mac.env, self.mac.trace
         if len(ac.queue) >= ac.capacity:
-            trace.event(Kind.QUEUE_DROP, env.now, self.node, wsm.source, wsm.serial, reason=Reason.QUEUE_FULL)
+            trace.event(Kind.QUEUE_DROP, env.now, self.node, wsm, reason=Reason.QUEUE_FULL)
             return
         had_frames = bool(ac.queue)
-        ac.queue.append(Pending(wsm, psdu_bytes, env.now))
-        trace.event(Kind.ENQUEUED, env.now, self.node, wsm.source, wsm.serial)
+        ac.queue.append(Pending(wsm, psdu_bytes, env.now, ac_name))
+        trace.event(Kind.ENQUEUED, env.now, self.node, wsm)
         if ac.requested or ac.granted:
             return
         grant = self._grant_start()
@@ -215,7 +218,7 @@ class Station:
             p = ac.queue.popleft()
             if now - p.enqueued_s <= self.mac.max_delay_s:
                 return p
-            trace.event(Kind.QUEUE_DROP, now, self.node, p.wsm.source, p.wsm.serial, reason=Reason.EXPIRED)
+            trace.event(Kind.QUEUE_DROP, now, self.node, p.wsm, reason=Reason.EXPIRED)
         return None
 
     def _restart_timer(self, grant=None):
@@ -245,6 +248,17 @@ class Station:
         if not self._grant(grant, timer=True):
             self._restart_timer(grant)
 
+    def leave(self):
+        """The node leaves: its queued frames are dropped, its timer is void."""
+        now, trace = self.env.now, self.mac.trace
+        for ac in self._acs:
+            for p in ac.queue:
+                trace.event(Kind.QUEUE_DROP, now, self.node, p.wsm, reason=Reason.LEFT)
+            ac.queue.clear()
+            ac.requested = False
+        self._timer_at = self._timer = None
+        self._set_pending(False)
+
     def tx_ended(self):
         """Channel released after a broadcast: reset CW, post-transmission backoff, next frame."""
         for ac in self._acs:
@@ -270,8 +284,35 @@ class Mac:
         self.pending = np.zeros(n, bool)
         self.stations = [Station(i, self) for i in range(n)]
 
+    def add_stations(self, k: int) -> None:
+        """Stations for ``k`` new nodes (each draws its initial backoffs now)."""
+        n = len(self.stations)
+        if n + k > self.pending.size:
+            self.pending = np.concatenate([self.pending, np.zeros(max(n + k, 2 * n, 16) - self.pending.size, bool)])
+        self.stations.extend(Station(i, self) for i in range(n, n + k))
+
+    def leave(self, node: int) -> None:
+        """``node`` leaves: its station drops its queue and is replaced by one that does nothing."""
+        self.stations[node].leave()
+        self.stations[node] = _GONE
+
     def tx_ended(self, node):
         self.stations[node].tx_ended()
 
     def received(self, nodes, frame):
         self.deliver(nodes, frame)
+
+
+class _Departed:
+    """The station of a node that left: the end of its last frame and busy updates change nothing."""
+
+    pending = False
+
+    def tx_ended(self):
+        pass
+
+    def update_backoff(self, grant=None):
+        pass
+
+
+_GONE = _Departed()

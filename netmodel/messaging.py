@@ -4,7 +4,8 @@ Every WSM that the MAC of a node decodes (one ``rx_ok`` per copy) gets exactly o
 
 * a copy of a message generated more than the dedup window ago: ``stale_dropped``;
 * a copy of a message the node has already seen (by source and serial): ``duplicate_dropped``
-  (a relay waiting to forward it may be suppressed, see below);
+  (a relay waiting to forward it may be suppressed, see below), with reason ``own_echo`` where
+  the node is the message's source (it hears its own message forwarded back);
 * the first copy: the relay policy decides whether to forward it (``forwarded`` when the copy is
   handed to the MAC); then, for the application, the impairment may lose it (``lost``) or add a
   delay, and a message older than its class's budget at delivery is ``budget_dropped``;
@@ -24,8 +25,15 @@ Relay policies (``[network.relay]``):
   relay that hears a copy forwarded by a node farther from that previous hop than itself
   cancels its own.
 
-A copy is forwarded only while its hop count is below ``max_hops``; ``direction = "backward"``
-forwards only messages whose source is ahead (larger x) of the relay.
+A copy is forwarded only while its hop count is below ``max_hops``, and only if the message
+allows relaying (``Wsm.relay``). ``direction = "backward"`` forwards only messages whose source
+is ahead of the relay: (relay - source) . h < 0, h = (sin, cos) of the source's heading
+(0 deg = +y, 90 deg = +x, the default, under which this is the x comparison of a straight road);
+a source without a heading (NaN, e.g. an RSU) is not restricted. A relay forwards a copy at its
+own transmit power.
+
+A node that leaves (``Network.remove_node``) cancels the relays it has pending; a delivery to it
+that an impairment delayed past its departure becomes ``lost`` with reason ``left``.
 """
 from __future__ import annotations
 
@@ -36,7 +44,7 @@ import numpy as np
 from .dedup import DuplicateFilter, Verdict
 from .impairment import Impairment
 from .phy import URGENT, call_at
-from .trace import Kind
+from .trace import Kind, Reason
 
 
 class Messaging:
@@ -54,14 +62,24 @@ class Messaging:
                                      impairment.loss_model, impairment.loss_rate,
                                      impairment.burst_length)
         self.on_deliver = on_deliver
+        self._budgets_s = budget.budgets_s
         # with one hop and no impairment every receiver gets one copy: verdicts by whole frames
         self._one_hop = relay.policy == "none" and not self.impairment.active
-        # ... and then nothing to record or hand over: receptions need no verdict
-        self._silent = self._one_hop and on_deliver is None and not any(
-            self.trace.wants(k) for k in (Kind.STALE_DROPPED, Kind.BUDGET_DROPPED, Kind.DELIVERED))
         self.filters = None if self._one_hop else [DuplicateFilter(relay.dedup_window_s)
                                                    for _ in range(net.n)]
         self._pending: dict[tuple[int, int, int], tuple[int, float]] = {}  # -> (heard from, d)
+
+    def add_nodes(self, k: int) -> None:
+        """``k`` nodes joined (the next indices)."""
+        if self.filters is not None:
+            self.filters.extend(DuplicateFilter(self.relay.dedup_window_s) for _ in range(k))
+
+    def leave(self, node: int) -> None:
+        """``node`` left: its pending relays are cancelled, its duplicate memory freed."""
+        for key in [key for key in self._pending if key[0] == node]:
+            del self._pending[key]
+        if self.filters is not None:
+            self.filters[node] = None
 
     def originated(self, node: int, wsm) -> None:
         """``node`` generated ``wsm``: copies that come back to it are duplicates."""
@@ -71,8 +89,6 @@ class Messaging:
     # -- reception ---------------------------------------------------------------------------
     def received(self, nodes, frame) -> None:
         """The MAC of each of ``nodes`` decoded ``frame`` now."""
-        if self._silent:
-            return
         now, wsm = self.env.now, frame.wsm
         hops = wsm.hop_count + 1
         if self._one_hop:
@@ -83,7 +99,8 @@ class Messaging:
             if verdict is Verdict.STALE:
                 self._event(Kind.STALE_DROPPED, node, wsm, frame.sender, hops)
             elif verdict is Verdict.DUPLICATE:
-                self._event(Kind.DUPLICATE_DROPPED, node, wsm, frame.sender, hops)
+                self.trace.event(Kind.DUPLICATE_DROPPED, now, node, wsm, sender=frame.sender, hops=hops,
+                                 reason=Reason.OWN_ECHO if node == wsm.source else Reason.NONE)
                 self._maybe_suppress(node, wsm, frame.sender)
             else:
                 self._schedule_forward(node, wsm, frame.sender)
@@ -94,32 +111,30 @@ class Messaging:
         age = now - wsm.generated_s
         if age > self.relay.dedup_window_s:
             kind = Kind.STALE_DROPPED
-        elif age > self.budget.budgets_s[wsm.message_class]:
+        elif age > self._budgets_s[wsm.message_class]:
             kind = Kind.BUDGET_DROPPED
         else:
             kind = Kind.DELIVERED
-        self.trace.events(kind, now, nodes, wsm.source, wsm.serial, delay_s=age, sender=frame.sender,
-                          hops=hops)
+        self.trace.events(kind, now, nodes, wsm, delay_s=age, sender=frame.sender, hops=hops)
         if kind is Kind.DELIVERED and self.on_deliver is not None:
             for node in np.asarray(nodes).tolist():
                 self.on_deliver(node, wsm, now)
 
-    def _event(self, kind, node, wsm, sender, hops, delay_s=np.nan):
-        self.trace.event(kind, self.env.now, node, wsm.source, wsm.serial, delay_s=delay_s,
-                         sender=sender, hops=hops)
+    def _event(self, kind, node, wsm, sender, hops, delay_s=np.nan, reason=Reason.NONE):
+        self.trace.event(kind, self.env.now, node, wsm, delay_s=delay_s, reason=reason, sender=sender, hops=hops)
 
     def _to_application(self, node, wsm, sender, hops):
         if self.impairment.lost(wsm.source, node):
             self._event(Kind.LOST, node, wsm, sender, hops)
             return
         extra = self.impairment.delay()
-        budget = self.budget.budgets_s[wsm.message_class]
+        budget = self._budgets_s[wsm.message_class]
         if self.env.now + extra - wsm.generated_s > budget:
             self._event(Kind.BUDGET_DROPPED, node, wsm, sender, hops,
                         delay_s=self.env.now + extra - wsm.generated_s)
             return
         if extra > 0.0:  # (scheduled as a process would be: started now, then a timeout)
-            self._later(extra, lambda: self._deliver(node, wsm, sender, hops))
+            self._later(extra, lambda: self._deliver_later(node, wsm, sender, hops))
         else:
             self._deliver(node, wsm, sender, hops)
 
@@ -129,6 +144,12 @@ class Messaging:
         env = self.env
         call_at(env, 0, lambda _ev: call_at(env, delay_s, lambda _ev2: fn()), URGENT)
 
+    def _deliver_later(self, node, wsm, sender, hops):
+        if self.net.present(node):
+            self._deliver(node, wsm, sender, hops)
+        else:  # it left while the impairment delayed the message
+            self._event(Kind.LOST, node, wsm, sender, hops, reason=Reason.LEFT)
+
     def _deliver(self, node, wsm, sender, hops):
         self._event(Kind.DELIVERED, node, wsm, sender, hops, delay_s=self.env.now - wsm.generated_s)
         if self.on_deliver is not None:
@@ -136,15 +157,23 @@ class Messaging:
 
     # -- forwarding --------------------------------------------------------------------------
     def _distance_m(self, a: int, b: int) -> float:
-        pos = self.net.channel.positions_m
+        pos = self.net.positions_m
         return math.hypot(pos.item(a, 0) - pos.item(b, 0), pos.item(a, 1) - pos.item(b, 1))
+
+    def _behind(self, node: int, source: int) -> bool:
+        """Whether ``node`` is behind ``source`` along the source's heading (True without a heading)."""
+        net = self.net
+        hx, hy = net.heading_unit(source)
+        if hx != hx:  # (NaN: no heading)
+            return True
+        pos = net.positions_m
+        return (pos.item(node, 0) - pos.item(source, 0)) * hx + (pos.item(node, 1) - pos.item(source, 1)) * hy < 0
 
     def _schedule_forward(self, node, wsm, sender) -> None:
         r = self.relay
-        if r.policy == "none" or wsm.hop_count + 1 >= r.max_hops or node == wsm.source:
+        if r.policy == "none" or not wsm.relay or wsm.hop_count + 1 >= r.max_hops or node == wsm.source:
             return
-        pos = self.net.channel.positions_m
-        if r.direction == "backward" and not pos.item(wsm.source, 0) > pos.item(node, 0):
+        if r.direction == "backward" and not self._behind(node, wsm.source):
             return
         d = self._distance_m(node, sender)
         if r.policy == "flooding":
@@ -170,6 +199,6 @@ class Messaging:
         node = key[0]
         if self.env.now - wsm.generated_s > self.relay.dedup_window_s:
             return  # too old to be of use; receivers would drop it as stale
-        copy = wsm.relayed()
+        copy = wsm.relayed(self.net.tx_power_dbm(node))
         self._event(Kind.FORWARDED, node, copy, node, copy.hop_count)
         self.net.enqueue(node, copy)

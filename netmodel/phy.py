@@ -225,17 +225,23 @@ class PhyLayer:
     start), ``stations`` (each with ``update_backoff()``), ``eifs``, ``tx_ended(node)`` and
     ``received(nodes, frame)``.
     ``busy_window_s`` is the (start, end) over which busy time is accumulated.
+
+    Nodes may join (``add_nodes``: the per-node arrays grow geometrically) and leave (``leave``);
+    busy ratios are taken over each node's presence. ``on_reception(time_s, nodes, sender, wsm,
+    rx_power_dbm)``, when set, is called for every batch of successful receptions.
     """
 
     def __init__(self, env, n: int, params: PhyParams, trace: Trace, uniform: UniformStream,
                  busy_window_s=(0.0, np.inf), ideal: bool = False, reach_m: float = np.inf):
         self.env, self.n, self.p, self.trace, self.uniform = env, n, params, trace, uniform
+        self._cap = n  # length of the per-node arrays (>= n, the nodes issued)
         self._trace_failed = trace.wants(Kind.RX_FAILED)
         self._trace_ok = trace.wants(Kind.RX_OK)
         self._trace_end = trace.wants(Kind.TX_END)
         self._near2 = (2.0 * reach_m) ** 2  # frames from senders farther apart share no receiver
         self.ideal = ideal  # disk model: every frame in range is received unless transmitting
         self.mac = None
+        self.on_reception = None
         self.active: dict[int, Frame] = {}
         self._next_id = 0
         self._airtime_s: dict[tuple, float] = {}
@@ -258,7 +264,60 @@ class PhyLayer:
         # busy-time accounting inside busy_window_s: TX/RX/CCA intervals (nodes, start, end), TX alone
         self.window = busy_window_s
         self._busy_log: list[tuple] = []  # (nodes, start, end: a float or one per node)
+        self._busy_base = 0  # log index of _busy_log[0] (its head is dropped by busy_ratio_between)
         self._tx_log: list[tuple] = []  # a node's own TX: (node, start, end)
+        # presence of each node (initial nodes: from the start of time); busy time before ``_cut``
+        # (s) has left the logs and is kept per node in ``_acc`` (busy incl. own TX, own TX)
+        self.joined_s, self.left_s = f(-np.inf), f(np.inf)
+        self._cut = -np.inf
+        self._acc = None
+
+    # -- nodes joining and leaving -----------------------------------------------------------
+    def set_reach(self, reach_m: float) -> None:
+        """The largest reach of any sender (m): frames from senders more than twice that apart
+        share no receiver."""
+        self._near2 = (2.0 * reach_m) ** 2
+
+    def add_nodes(self, k: int) -> None:
+        """``k`` nodes join now (indices n..n+k-1): idle, present from now on."""
+        n = self.n + k
+        if n > self._cap:
+            self._grow(max(2 * self._cap, n, 16))
+        self.joined_s[self.n:n] = self.env.now
+        self.n = n
+
+    def _grow(self, cap: int) -> None:
+        """Make the per-node arrays ``cap`` long (new entries idle); frames on the air get their
+        dense power per node extended with zeros (a node that joins does not hear them)."""
+        extra = cap - self._cap
+        for name, fill in (("tx_end", 0.0), ("rx_end", 0.0), ("cca_end", 0.0), ("rx_failed_end", -1.0),
+                           ("total_mw", 0.0), ("det_frame", -1), ("det_mw", 0.0), ("lock_frame", -1),
+                           ("joined_s", np.inf), ("left_s", np.inf)):
+            old = getattr(self, name)
+            setattr(self, name, np.concatenate([old, np.full(extra, fill, dtype=old.dtype)]))
+        if self._acc is not None:
+            self._acc = tuple(np.concatenate([a, np.zeros(extra)]) for a in self._acc)
+        for fr in self.active.values():
+            fr.mw_at = np.concatenate([fr.mw_at, np.zeros(extra)])
+        self._links.clear()
+        self._cap = cap
+
+    def leave(self, node: int) -> None:
+        """``node`` leaves now: it drops what it is detecting or receiving (rx_failed, reason left)
+        and is no longer present; a frame it is sending goes on to its end."""
+        if self.ideal:
+            for fr in self.active.values():
+                if fr.mw_at[node] != 0.0:
+                    if fr.mw_at[node] > 0.0:  # (negative: it sends, and gets its row at the frame end)
+                        self._drop(fr, fr.rx_idx == node, Reason.LEFT)
+                    fr.mw_at[node] = 0.0  # (0: not a receiver any more; no row at the frame end)
+        else:
+            for fid in (self.det_frame.item(node), self.lock_frame.item(node)):
+                if fid >= 0 and self.active[fid].win is None:  # the receivers are picked at the window end
+                    fr = self.active[fid]
+                    fr.win = fr.rx_idx, np.arange(fr.rx_idx.size)
+            self._abandon(node, Reason.LEFT)
+        self.left_s[node] = self.env.now
 
     # -- medium state seen by the MAC --------------------------------------------------------
     def _busy(self, idx, until):
@@ -381,12 +440,14 @@ class PhyLayer:
         return own, self.total_mw[nodes], self.p.noise_mw
 
     def _drop(self, fr: Frame, sel, reason: Reason):
-        """Trace rx_failed for the receivers ``sel`` (bool mask or positions in fr.rx_idx)."""
+        """Trace (or count) rx_failed for the receivers ``sel`` (bool mask or positions in fr.rx_idx)."""
+        nodes = fr.rx_idx[sel]
         if self._trace_failed:
-            nodes = fr.rx_idx[sel]
-            self.trace.events(Kind.RX_FAILED, self.env.now, nodes, fr.wsm.source, fr.wsm.serial,
-                              fr.rx_dbm[sel], self._sinr(fr, sel, nodes), reason=reason,
-                              sender=fr.sender, hops=fr.wsm.hop_count + 1)
+            self.trace.events(Kind.RX_FAILED, self.env.now, nodes, fr.wsm, fr.rx_dbm[sel],
+                              self._sinr(fr, sel, nodes), reason=reason, sender=fr.sender,
+                              hops=fr.wsm.hop_count + 1)
+        else:
+            self.trace.tally(Kind.RX_FAILED, reason, nodes.size)
 
     # -- a frame on the air --------------------------------------------------------------------
     def transmit(self, sender: int, wsm, rate: airtime.OfdmRate, psdu_bytes: int, links, position_m=(0.0, 0.0),
@@ -406,14 +467,17 @@ class PhyLayer:
             if lk is None or lk.rx_dbm is not rx_dbm or lk.rx_idx is not rx_idx:
                 if len(self._links) >= self.n:  # positions changed (the channel returns new arrays)
                     self._links.clear()
-                lk = self._links[id(rx_dbm)] = Links(rx_idx, rx_dbm, self.n)
+                lk = self._links[id(rx_dbm)] = Links(rx_idx, rx_dbm, self._cap)
             lone = lk.lone
         else:
-            lk, lone = Links(rx_idx, rx_dbm, self.n), None
+            lk, lone = Links(rx_idx, rx_dbm, self._cap), None
         fr = Frame(self._next_id, sender, now, now + duration, rate, wsm, rx_idx, rx_dbm, lk.rx_mw,
                    lk.mw_at.copy() if self.ideal else lk.mw_at, position_m[0], position_m[1], lk, lone)
         self._next_id += 1
-        self._abort_at_sender(sender)
+        self._abandon(sender, Reason.ABORTED_BY_TX)
+        if self.ideal:  # nor can it hear the frames on the air any more
+            for ofr in self.active.values():
+                ofr.mw_at[sender] = -abs(ofr.mw_at[sender])
         self.mac.stations[sender].update_backoff()
         self.tx_end[sender] = fr.end_s
         if self.rx_failed_end.item(sender) >= 0.0:  # (its own TX ends the EIFS)
@@ -426,23 +490,20 @@ class PhyLayer:
             self._stage_at(fr, 0, self._started, URGENT)
         return fr
 
-    def _abort_at_sender(self, sender: int):
-        """A node that starts to transmit drops the frame it was detecting or receiving."""
+    def _abandon(self, node: int, reason: Reason):
+        """``node`` drops the frame it was detecting or receiving (it starts to transmit, or leaves)."""
         for state in (self.det_frame, self.lock_frame):
-            other = state.item(sender)
+            other = state.item(node)
             if other >= 0:
                 ofr = self.active[other]
-                self._drop(ofr, ofr.rx_idx == sender, Reason.ABORTED_BY_TX)
-                state[sender] = -1
+                self._drop(ofr, ofr.rx_idx == node, reason)
+                state[node] = -1
                 ofr.unlocked = True
                 if ofr.sig_u is not None and self.env.now < ofr.start_s + HEADER_S:
-                    mine = ofr.locked[0] == sender
+                    mine = ofr.locked[0] == node
                     if _count(mine):
                         self._undo_reception(ofr, mine)
-        self.det_mw[sender] = 0.0
-        if self.ideal:  # nor can it hear the frames on the air any more
-            for ofr in self.active.values():
-                ofr.mw_at[sender] = -abs(ofr.mw_at[sender])
+        self.det_mw[node] = 0.0
 
     # stages of a frame on the air, scheduled exactly as the timeouts of a SimPy process would be
     def _stage_at(self, fr: Frame, delay: float, stage, priority=NORMAL):
@@ -513,6 +574,14 @@ class PhyLayer:
                 self._drop(ofr, np.isin(ofr.rx_idx, r[stronger & (det == fid)]), Reason.BUSY_RECEIVING)
         pos = take.nonzero()[0]
         j = r[pos]
+        if not self._trace_failed:  # the rows skipped above, counted
+            n_tx = _count(tx)
+            tally = self.trace.tally
+            if n_tx:
+                tally(Kind.RX_FAILED, Reason.TRANSMITTING, n_tx)
+            busy = r.size - pos.size - n_tx + _count(self.det_frame[j] >= 0)  # (+ windows taken over)
+            if busy:
+                tally(Kind.RX_FAILED, Reason.BUSY_RECEIVING, busy)
         self.det_frame[j], self.det_mw[j] = fr.id, mw[pos]
         fr.win = j, pos
         # energy of a frame not locked onto may keep CCA busy after the current TX / SIGNAL field
@@ -551,6 +620,8 @@ class PhyLayer:
             fr.locked = j[ok], pos[ok]
             if self._trace_failed:
                 self._drop(fr, pos[~ok], Reason.PREAMBLE_NOT_DETECTED)
+            else:
+                self.trace.tally(Kind.RX_FAILED, Reason.PREAMBLE_NOT_DETECTED, j.size - n_ok)
             lost = ~ok & (total >= p.cca_mw)  # not detected where the energy on the air reaches the CCA level
             if _count(lost):  # CCA busy while that energy lasts
                 lost = j[lost]
@@ -565,8 +636,11 @@ class PhyLayer:
         self.det_frame[r], self.det_mw[r] = -1, 0.0
         fr.win = _NOBODY
         fr.locked, undetected, busy, n_loud, _ = fr.links.alone(self.p)
-        if undetected.size and self._trace_failed:
-            self._drop(fr, undetected, Reason.PREAMBLE_NOT_DETECTED)
+        if undetected.size:
+            if self._trace_failed:
+                self._drop(fr, undetected, Reason.PREAMBLE_NOT_DETECTED)
+            else:
+                self.trace.tally(Kind.RX_FAILED, Reason.PREAMBLE_NOT_DETECTED, undetected.size)
         if busy.size:
             self._notify_mac(busy)
             if n_loud:  # CCA busy while its energy lasts
@@ -594,7 +668,7 @@ class PhyLayer:
         if k.size:
             fr.sig_u, fr.before = u, self.rx_end[k]
             self.rx_end[k] = fr.end_s
-            fr.busy_i = len(self._busy_log)
+            fr.busy_i = self._busy_base + len(self._busy_log)
             self._busy(k, fr.end_s)
 
     def _end_signal(self, fr: Frame):
@@ -604,6 +678,8 @@ class PhyLayer:
         if f.size:
             if self._trace_failed:
                 self._drop(fr, fpos, Reason.HEADER_ERROR)
+            else:
+                self.trace.tally(Kind.RX_FAILED, Reason.HEADER_ERROR, f.size)
             self.lock_frame[f] = -1
             self._cca_from_energy(f, fr)
         if fr.revise:
@@ -617,9 +693,11 @@ class PhyLayer:
             ok = fr.sig_u < self._success(fr, pos, k, fr.start_s + PREAMBLE_S, fr.start_s + HEADER_S, SIGNAL_RATE)
             if _count(ok) < ok.size:
                 fail = ~ok
+                f = k[fail]
                 if self._trace_failed:
                     self._drop(fr, pos[fail], Reason.HEADER_ERROR)
-                f = k[fail]
+                else:
+                    self.trace.tally(Kind.RX_FAILED, Reason.HEADER_ERROR, f.size)
                 self.lock_frame[f] = -1
                 self._undo_reception(fr, fail)
                 self._cca_from_energy(f, fr)
@@ -631,10 +709,11 @@ class PhyLayer:
         k = fr.locked[0]
         nodes = k[sel]
         self.rx_end[nodes] = fr.before[sel]
-        _, t0, until = self._busy_log[fr.busy_i]
+        i = fr.busy_i - self._busy_base
+        _, t0, until = self._busy_log[i]
         self._busy_log.append((nodes, t0, self.env.now))
         self._keep_receiving(fr, ~sel)
-        self._busy_log[fr.busy_i] = (fr.locked[0], t0, until)
+        self._busy_log[i] = (fr.locked[0], t0, until)
 
     @staticmethod
     def _keep_receiving(fr: Frame, keep):
@@ -648,7 +727,9 @@ class PhyLayer:
         del self.active[fr.id]
         fr.on_air = False
         if self._trace_end:
-            self.trace.event(Kind.TX_END, self.env.now, fr.sender, fr.wsm.source, fr.wsm.serial)
+            self.trace.event(Kind.TX_END, self.env.now, fr.sender, fr.wsm)
+        else:
+            self.trace.tally(Kind.TX_END, Reason.NONE, 1)
         j, pos = self._still(self.lock_frame, fr, fr.locked) if fr.unlocked else fr.locked
         if j.size:
             self.lock_frame[j] = -1
@@ -661,6 +742,8 @@ class PhyLayer:
                     self.rx_failed_end[j[~ok]] = fr.end_s
                 if self._trace_failed:
                     self._drop(fr, pos[~ok], Reason.PAYLOAD_ERROR)
+                else:
+                    self.trace.tally(Kind.RX_FAILED, Reason.PAYLOAD_ERROR, ok.size - n_ok)
                 if n_ok:
                     self._delivered(fr, pos[ok], j[ok])
         if self._off_air(fr):
@@ -686,11 +769,12 @@ class PhyLayer:
     def _end_ideal(self, fr: Frame):
         del self.active[fr.id]
         fr.on_air = False
-        self.trace.event(Kind.TX_END, self.env.now, fr.sender, fr.wsm.source, fr.wsm.serial)
+        self.trace.event(Kind.TX_END, self.env.now, fr.sender, fr.wsm)
         self._off_air(fr)
-        heard = fr.mw_at[fr.rx_idx] > 0
-        if _count(heard) < heard.size:
-            self._drop(fr, ~heard, Reason.TRANSMITTING)
+        mw = fr.mw_at[fr.rx_idx]
+        heard = mw > 0
+        if _count(heard) < heard.size:  # (negative: it was transmitting; 0: it left, its row written then)
+            self._drop(fr, mw < 0, Reason.TRANSMITTING)
         pos = heard.nonzero()[0]
         self._delivered(fr, pos, fr.rx_idx[pos])
         fr.peers = None
@@ -699,19 +783,24 @@ class PhyLayer:
     def _delivered(self, fr: Frame, pos, nodes):
         """The receivers ``nodes`` (positions ``pos`` in ``fr.rx_idx``) decoded ``fr``."""
         if self._trace_ok:
-            self.trace.events(Kind.RX_OK, self.env.now, nodes, fr.wsm.source, fr.wsm.serial, fr.rx_dbm[pos],
+            self.trace.events(Kind.RX_OK, self.env.now, nodes, fr.wsm, fr.rx_dbm[pos],
                               fr.links.alone(self.p)[4][pos] if len(fr.peers) == 1 and not self.ideal
                               else self._sinr(fr, pos, nodes), self.env.now - fr.wsm.generated_s,
                               sender=fr.sender, hops=fr.wsm.hop_count + 1)
+        else:
+            self.trace.tally(Kind.RX_OK, Reason.NONE, nodes.size)
+        if self.on_reception is not None:
+            self.on_reception(self.env.now, nodes, fr.sender, fr.wsm, fr.rx_dbm[pos])
         self.mac.received(nodes, fr)
 
-    def busy_ratio(self):
-        """(RX + CCA busy, RX + CCA + own TX) share of the busy window per node, up to now."""
-        w0, w1 = self.window[0], min(self.window[1], self.env.now)
+    def _busy_times(self, lo, hi):
+        """Per node (busy time incl. own TX, own TX time) in s within [lo, hi) (arrays, one
+        bound per node), from the logs."""
+        n = self.n
         own = np.array(self._tx_log, dtype=float).reshape(-1, 3)  # (node, start, end) of own TX
         tx_nodes = own[:, 0].astype(np.int64)
-        tx = np.bincount(tx_nodes, np.maximum(0.0, np.minimum(own[:, 2], w1) - np.maximum(own[:, 1], w0)),
-                         minlength=self.n)
+        tx = np.bincount(tx_nodes, np.maximum(0.0, np.minimum(own[:, 2], hi[tx_nodes]) -
+                                              np.maximum(own[:, 1], lo[tx_nodes])), minlength=n)
         nodes, start, end = [tx_nodes], [own[:, 1]], [own[:, 2]]
         if self._busy_log:
             parts, t0, t1 = zip(*self._busy_log)
@@ -720,11 +809,73 @@ class PhyLayer:
             start.append(np.repeat(np.array(t0, dtype=float), sizes))
             end.append(batch_column(t1, sizes, np.float64))
         nodes, start, end = (np.concatenate(c) for c in (nodes, start, end))
-        start, end = np.maximum(start, w0), np.minimum(end, w1)
+        start, end = np.maximum(start, lo[nodes]), np.minimum(end, hi[nodes])
         keep = end > start
-        busy = union_length_per_node(nodes[keep], start[keep], end[keep], self.n)
-        span = w1 - w0
-        return (busy - tx) / span, busy / span
+        return union_length_per_node(nodes[keep], start[keep], end[keep], n), tx
+
+    def _presence(self, t0: float, t1: float):
+        """Per node, [t0, t1) cut to its presence: (from, to) arrays (s)."""
+        n = self.n
+        return np.maximum(t0, self.joined_s[:n]), np.minimum(t1, self.left_s[:n])
+
+    @staticmethod
+    def _ratios(busy, tx, lo, hi):
+        """(RX + CCA, RX + CCA + own TX) shares of [lo, hi) per node; NaN where that is empty."""
+        span = hi - lo
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return (np.where(span > 0, (busy - tx) / span, np.nan),
+                    np.where(span > 0, busy / span, np.nan))
+
+    def busy_ratio(self):
+        """(RX + CCA busy, RX + CCA + own TX) share of the busy window per node, up to now, over
+        the node's presence in it (NaN for a node absent from all of it)."""
+        lo, hi = self._presence(self.window[0], min(self.window[1], self.env.now))
+        if self._acc is None:
+            busy, tx = self._busy_times(lo, hi)
+        else:  # the busy time before the cut comes from the totals
+            busy, tx = self._busy_times(np.maximum(lo, self._cut), hi)
+            busy, tx = busy + self._acc[0][:self.n], tx + self._acc[1][:self.n]
+        return self._ratios(busy, tx, lo, hi)
+
+    def busy_ratio_between(self, t0_s: float, t1_s: float):
+        """(RX + CCA busy, RX + CCA + own TX) share of [t0_s, t1_s) per node, over the node's
+        presence in it (NaN for a node absent from all of it).
+
+        Intervals are asked for in time order (t0_s not before the previous call's t1_s, t1_s not
+        after now): the logs before t1_s are then folded into per-node totals for ``busy_ratio``
+        and forgotten, so a long run keeps only the recent log."""
+        now = self.env.now
+        if not t0_s < t1_s <= now:
+            raise ValueError(f"busy_ratio_between: t0_s = {t0_s!r}, t1_s = {t1_s!r}: need t0_s < t1_s <= now "
+                             f"({now!r} s)")
+        if t0_s < self._cut:
+            raise ValueError(f"busy_ratio_between: t0_s = {t0_s!r} is before {self._cut!r} s, the end of an "
+                             f"interval asked for before; intervals must come in time order")
+        lo, hi = self._presence(t0_s, t1_s)
+        busy, tx = self._busy_times(lo, hi)
+        w0, w1 = max(self.window[0], self._cut), min(self.window[1], t1_s)
+        if (w0, w1) == (t0_s, t1_s):  # the busy window's part up to t1_s is this interval
+            fold = busy, tx
+        else:
+            fold = self._busy_times(*self._presence(w0, w1)) if w0 < w1 else (np.zeros(self.n),) * 2
+        acc = self._acc if self._acc is not None else (np.zeros(self._cap), np.zeros(self._cap))
+        self._acc = (acc[0] + np.pad(fold[0], (0, self._cap - self.n)),
+                     acc[1] + np.pad(fold[1], (0, self._cap - self.n)))
+        self._forget_before(t1_s)
+        return self._ratios(busy, tx, lo, hi)
+
+    def _forget_before(self, t_s: float) -> None:
+        """Drop the heads of the logs that end by ``t_s`` (only their time before it counted)."""
+        self._cut = t_s
+        log, k = self._busy_log, 0
+        while k < len(log) and (log[k][2] if isinstance(log[k][2], float) else log[k][2].max()) <= t_s:
+            k += 1
+        del log[:k]
+        self._busy_base += k
+        k = 0
+        while k < len(self._tx_log) and self._tx_log[k][2] <= t_s:
+            k += 1
+        del self._tx_log[:k]
 
 
 def union_length_per_node(nodes, start, end, n):

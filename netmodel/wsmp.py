@@ -1,6 +1,6 @@
 """WAVE Short Messages (IEEE 1609.3-2016, WSMP version 3) and their header size on the air.
 
-Header layout (80211p-reference.md §5.1-5.2, Wireshark ``packet-wsmp.c``): WSMP-N-Header
+Header layout (IEEE 1609.3-2016 §8.3; the field layout as Wireshark's ``packet-wsmp.c`` reads it): WSMP-N-Header
 (1 octet: subtype, option indicator, version 3), optional N-header extension elements (a count
 plus channel number, data rate and transmit power used, 3 octets each), TPID (1 octet),
 PSID p-encoded in 1-4 octets, WSM length in 1-2 octets (length/count encoding, §8.1.3).
@@ -72,6 +72,8 @@ class Wsm:
     extensions: bool = False
     max_length_bytes: int = WSM_MAX_LENGTH_BYTES
     message_class: str = "road_safety"
+    relay: bool = True
+    """Whether relays may forward it (False: one hop only)."""
     content: object = field(default=None, compare=False)
     """Opaque application data carried along (not part of the size on the air)."""
     header_bytes: int = field(init=False, default=0)
@@ -90,12 +92,14 @@ class Wsm:
                 f"{total} exceeds WsmMaxLength {self.max_length_bytes}"
             )
 
-    def relayed(self) -> "Wsm":
-        """The copy a relay sends: the same message, one hop further (``dataclasses.replace``
-        without its field introspection, a few microseconds per copy)."""
+    def relayed(self, tx_power_dbm: float | None = None) -> "Wsm":
+        """The copy a relay sends: the same message, one hop further, at the relay's transmit power
+        (dBm; None: this copy's) (``dataclasses.replace`` without its field introspection, a few
+        microseconds per copy)."""
         return Wsm(self.source, self.serial, self.generated_s, self.payload_bytes, self.psid, self.channel,
-                   self.data_rate_mbps, self.tx_power_dbm, self.hop_count + 1, self.extensions,
-                   self.max_length_bytes, self.message_class, self.content)
+                   self.data_rate_mbps, self.tx_power_dbm if tx_power_dbm is None else tx_power_dbm,
+                   self.hop_count + 1, self.extensions, self.max_length_bytes, self.message_class, self.relay,
+                   self.content)
 
     @property
     def wire_bytes(self) -> int:

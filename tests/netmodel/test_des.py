@@ -228,8 +228,10 @@ def test_trace_to_parquet(tmp_path):
     net.trace.write_parquet(path)
     table = pq.read_table(path)
     assert table.column_names == ["kind", "time_s", "node", "source", "serial", "rx_power_dbm", "sinr_db",
-                                  "delay_s", "reason", "sender", "hops"]
+                                  "delay_s", "reason", "sender", "hops", "psid", "msg_class"]
     assert table.column("kind").to_pylist()[:3] == ["generated", "enqueued", "tx_start"]
+    assert set(table.column("psid").to_pylist()) == {0x20}
+    assert set(table.column("msg_class").to_pylist()) == {"road_safety"}
 
 
 def test_same_seed_same_trace():
