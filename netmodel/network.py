@@ -201,9 +201,7 @@ class Network:
 
         ``content`` is opaque application data handed to the receivers with the WSM; ``relay``
         False: relays never forward it; ``access_category`` None: ``network.mac.access_category``."""
-        if not 0 <= node < self.n or self._gone and not self._present[node]:
-            raise ValueError(f"node = {node!r}: not in the network (nodes 0..{self.n - 1}, "
-                             f"{self._gone} of them left)")
+        self._check_node(node)
         if access_category is not None and access_category not in ACCESS_CATEGORIES:
             raise ValueError(f"access_category = {access_category!r}: must be one of "
                              f"{', '.join(map(repr, ACCESS_CATEGORIES))}")
@@ -212,17 +210,27 @@ class Network:
                   generated_s=self.env.now if generated_s is None else generated_s,
                   payload_bytes=payload_bytes, psid=psid, channel=radio.channel,
                   data_rate_mbps=radio.data_rate_mbps, tx_power_dbm=self._tx_power[node], hop_count=hop_count,
-                  message_class=message_class, relay=relay, content=content)
+                  message_class=message_class, relay=relay, access_category=access_category, content=content)
         self.trace.event(Kind.GENERATED, self.env.now, node, wsm)
         self.messaging.originated(node, wsm)
-        self.enqueue(node, wsm, access_category)
+        self._queue(node, wsm)
         return wsm
 
-    def enqueue(self, node: int, wsm: Wsm, access_category: str | None = None) -> None:
-        """Queue ``wsm`` (an original or a relayed copy) at ``node``'s MAC for broadcast."""
+    def _check_node(self, node: int) -> None:
+        if not 0 <= node < self.n or self._gone and not self._present[node]:
+            raise ValueError(f"node = {node!r}: not in the network (nodes 0..{self.n - 1}, "
+                             f"{self._gone} of them left)")
+
+    def enqueue(self, node: int, wsm: Wsm) -> None:
+        """Queue ``wsm`` (an original or a relayed copy) at ``node``'s MAC for broadcast, in its
+        access category (``network.mac.access_category`` if it has none)."""
+        self._check_node(node)
+        self._queue(node, wsm)
+
+    def _queue(self, node: int, wsm: Wsm) -> None:
         mac = self.config.mac
         msdu = wsm.wire_bytes if mac.wsmp_header else wsm.payload_bytes
-        self.mac.stations[node].enqueue(access_category or mac.access_category, wsm, frames.psdu_bytes(msdu))
+        self.mac.stations[node].enqueue(wsm.access_category or mac.access_category, wsm, frames.psdu_bytes(msdu))
 
     def listen(self, on_air=None, on_reception=None) -> None:
         """Set the ``on_air`` and ``on_reception`` hooks (see the class docstring; None: none)."""

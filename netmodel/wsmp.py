@@ -74,6 +74,8 @@ class Wsm:
     message_class: str = "road_safety"
     relay: bool = True
     """Whether relays may forward it (False: one hop only)."""
+    access_category: str | None = None
+    """The EDCA access category of the message and its relayed copies (None: the network's)."""
     content: object = field(default=None, compare=False)
     """Opaque application data carried along (not part of the size on the air)."""
     header_bytes: int = field(init=False, default=0)
@@ -99,7 +101,7 @@ class Wsm:
         return Wsm(self.source, self.serial, self.generated_s, self.payload_bytes, self.psid, self.channel,
                    self.data_rate_mbps, self.tx_power_dbm if tx_power_dbm is None else tx_power_dbm,
                    self.hop_count + 1, self.extensions, self.max_length_bytes, self.message_class, self.relay,
-                   self.content)
+                   self.access_category, self.content)
 
     @property
     def wire_bytes(self) -> int:
