@@ -22,21 +22,22 @@ import numpy as np
 
 from cosim import results, summary
 from cosim import messages as wire
-from cosim.beacons import BeaconClock
 from cosim.host import ControllerError
 from cosim.progress import Progress
 from cosim.replies import ReplyError
 from cosim.provenance import provenance, toml_header
-from cosim.recorder import Recorder, write_json
+from cosim.recorder import HANDED_COLUMNS, Recorder, write_json
 from cosim.scenario import Scenario, ScenarioError, to_toml
 from cosim.signals import StopRequest
-from cosim.sumo import SumoSim, VehicleStart, VehicleType
 from cosim.transport import AgentLost, InprocTransport, ZenohTransport, group_vehicles
-from cosim.v2x import Arrival, Send, V2xLink
+from cosim.v2x import Arrival
+from cosim.world import World
 from netmodel.longrun import setup_frozen
+from netmodel.wsmp import MESSAGE_CLASSES, PSID_BSM
 from vehicles import ActuatorLag, Vdt
 
 
+CLASS_CODE = {name: i for i, name in enumerate(MESSAGE_CLASSES)}
 TRACE_SCHEMA = 2
 """Version of the traces' layout and conventions (docs/traces.md; changes listed in CHANGELOG.md)."""
 
@@ -63,16 +64,17 @@ def _transport(scenario: Scenario, out: Path, stop: StopRequest):
 
 
 class Oracle:
-    """alpha_T of each automaton vehicle from the true speeds of the vehicles ahead (an instrument
-    of the run, compared with the controller's alpha_T from V2X; never sent to a controller)."""
+    """alpha_T of each automaton vehicle from the true speeds of the equipped vehicles ahead on its
+    route (an instrument of the run, compared with the controller's alpha_T from V2X; never sent
+    to a controller)."""
 
     def __init__(self, scenario: Scenario) -> None:
-        self._vdt = [Vdt(scenario.vdt) for _ in scenario.vehicles]
+        self._vdt = {i: Vdt(scenario.vdt) for i, v in enumerate(scenario.vehicles) if v.controller == "automaton"}
 
-    def update(self, truth) -> list[float]:
-        """alpha_T of every vehicle at ``truth.t_s``."""
-        x, v = truth.x_m, truth.v_mps
-        return [vdt.update(truth.t_s, float(v[i]), v[x > x[i]].tolist()).alpha_t for i, vdt in enumerate(self._vdt)]
+    def update(self, world: World, truth) -> dict[int, float]:
+        """alpha_T of every automaton vehicle on the road at ``truth.t_s``."""
+        return {i: vdt.update(truth.t_s, float(truth.v_mps[i]), world.ahead_speeds(truth, i)).alpha_t
+                for i, vdt in self._vdt.items() if truth.present[i]}
 
 
 class Run:
@@ -89,7 +91,7 @@ class Run:
                      "trace_schema": TRACE_SCHEMA}
         self.n_steps = int(round(scenario.run.duration_s / scenario.run.step_s))
         self.status, self.error, self.collisions, self.done = "ok", None, [], 0
-        self.sim = self.transport = self.recorder = self.link = self._pending = None
+        self.world = self.transport = self.recorder = self._pending = None
 
     # -- phases ------------------------------------------------------------------------------
     def execute(self) -> dict:
@@ -153,17 +155,13 @@ class Run:
     def _start(self, stack: ExitStack, stop: StopRequest) -> None:
         """Agents (they start meanwhile), SUMO, the network and the recorder, each closed by ``stack``;
         unwinding stops the agents first, then closes the traces, SUMO and the agents' transport."""
-        s, run_cfg, p = self.scenario, self.scenario.run, self.scenario.automaton
+        s, run_cfg = self.scenario, self.scenario.run
         self.transport = _transport(s, self.out, stop)
         stack.callback(self.transport.close)
         self.transport.launch()
-        self.sim = SumoSim(self.out / "sumo", s.road.kind, s.road.length_m,
-                           VehicleType(p.length, p.min_gap, p.a_max, p.v_max),
-                           [VehicleStart(v.id, v.x_m, v.v_mps) for v in s.vehicles],
-                           run_cfg.step_s, seed=run_cfg.seed, gui=self.gui)
-        stack.callback(self.sim.close)
-        self.link = V2xLink(s.network, self.ids, s.road.kind, s.road.length_m, run_cfg.seed)
-        self.recorder = Recorder(self.out, self.ids, self.link.trace, run_cfg.step_s)
+        self.world = World(s, self.out, gui=self.gui)
+        stack.callback(self.world.close)
+        self.recorder = Recorder(self.out, self.world.nodes.names, self.world.link.trace, run_cfg.step_s)
         stack.callback(self._close_traces)
         stack.callback(self.transport.stop)  # (first: the agents exit while the files are closed)
         self.transport.start()
@@ -171,49 +169,48 @@ class Run:
 
     def _loop(self, stop: StopRequest) -> None:
         """The steps, until the duration, a failure, a collision (if it stops the run) or a signal."""
-        run_cfg, ids, scenario = self.scenario.run, self.ids, self.scenario
+        run_cfg, ids, scenario, world = self.scenario.run, self.ids, self.scenario, self.world
         progress = Progress(self.n_steps, not self.quiet)
-        clocks = [BeaconClock(scenario.beacon, run_cfg.seed, i) for i in range(len(ids))]
-        app_serials = [0] * len(ids)  # application messages sent per vehicle
         oracle = Oracle(scenario)
         lags = [ActuatorLag(scenario.vehicle.actuator_lag_s, run_cfg.step_s) for _ in ids]
         newest: list[dict[str, float]] = [{} for _ in ids]  # per vehicle: source -> newest generation time held
         controllers = [v.controller for v in scenario.vehicles]
-        arrivals: list[list[Arrival]] = [[] for _ in ids]
-        colliding = set()
-        truth = self.sim.truth()
+        per_second = max(1, int(1.0 / run_cfg.step_s + 1e-9))
+        traffic_every = max(1, int(scenario.traffic.record_every_s / run_cfg.step_s + 1e-9))
+        record_traffic = scenario.traffic.active or scenario.road.kind == "sumo"
+        truth = world.sim.truth()
         for k in range(self.n_steps):
             if stop.requested:
                 raise Interrupted
             t = k * run_cfg.step_s
-            ticks = [wire.VehicleTick(i, self._sensing(truth, i), [_delivery(a) for a in arrivals[i]])
-                     for i in range(len(ids))]
+            ticks = world.ticks(truth)
             self.transport.send(k, t, ticks)
             self._record()  # while the controllers answer
-            alpha_oracle = oracle.update(truth)
+            alpha_oracle = oracle.update(world, truth)
+            extra = {}
+            if record_traffic and k % traffic_every == 0:
+                extra["traffic"] = _traffic(world.sim.snapshot(), world.nodes.of_background)
+            if k and k % per_second == 0:
+                extra["channel"] = _channel(world, t - 1.0, t)
             replies = self.transport.receive()
-            sends = _sends(truth, replies, clocks, app_serials, ids, scenario, t, run_cfg.step_s)
-            next_arrivals = self.link.advance(t, run_cfg.step_s, truth.x_m, truth.v_mps, sends)
-            step_collisions = self.sim.step(np.array([lags[r.vehicle].apply(r.u_mps2) for r in replies]))
-            after = self.sim.truth()
+            accel = np.zeros(len(ids))
+            for r in replies:
+                accel[r.vehicle] = lags[r.vehicle].apply(r.u_mps2)
+            handed = world.handed(truth)
+            if self.gui:
+                world.sim.show(_modes(replies, len(ids)), [ids[i] for i, a in zip(*handed) if a])
+            events = world.advance(truth, t, world.sends(truth, replies, t), accel)
+            after = world.sim.truth()
             self._pending = ({"vehicles": _rows(ids, controllers, truth, after, replies, ticks, alpha_oracle),
-                              "aoi": _aoi(ids, truth.t_s, arrivals, newest)}, _handed(arrivals, t))
-            pairs = {(c.collider, c.victim) for c in step_collisions}
-            self.collisions += [c for c in step_collisions if (c.collider, c.victim) not in colliding]
-            colliding = pairs  # SUMO repeats a collision every step while the vehicles overlap
-            arrivals, truth = next_arrivals, after
+                              "aoi": _aoi(ids, truth.t_s, handed, newest), **extra}, _handed(world, handed, t))
+            self.collisions += events.collisions
+            truth = after
             progress.update(k + 1)
             if self.collisions and run_cfg.stop_on_collision:
                 self.status, self.error = "failed", f"collision at t = {self.collisions[0].t_s:g} s"
                 break
-
-    def _sensing(self, truth, i: int) -> wire.Sensing:
-        """Vehicle i's on-board sensing: its state, and the vehicle ahead within sensing range."""
-        x, v, a = float(truth.x_m[i]), float(truth.v_mps[i]), float(truth.a_mps2[i])
-        gap = float(truth.gap_m[i])
-        if not np.isfinite(gap) or gap > self.scenario.sensing.range_m:
-            return wire.Sensing(truth.t_s, x, v, None, None, a, None)
-        return wire.Sensing(truth.t_s, x, v, gap, float(truth.rel_speed_mps[i]), a, truth.ahead[i])
+            if not truth.present.any() and world.arrived_s and len(world.arrived_s) == len(ids):
+                break  # every controlled vehicle has arrived: nothing more to control
 
     def _record(self) -> None:
         """Write the rows of the last step (they wait for the next step's ``send``)."""
@@ -229,14 +226,25 @@ class Run:
         finally:
             self.recorder.close()
 
+    def _network_facts(self) -> summary.NetworkFacts | None:
+        w = self.world
+        if w is None:
+            return None
+        nodes = w.nodes.node_of
+        return summary.NetworkFacts(w.link.trace, len(w.nodes.names), nodes.get(0), nodes.get(len(self.ids) - 1),
+                                    w.link.busy_ratio())
+
     def _summarise(self, wall_s: float) -> dict:
         """summary.json: the status and the metrics of what was written; if they cannot be
         computed (a full disk, unreadable traces), the status still says ``failed`` with why."""
         result = {**self.base, "status": self.status, "error": self.error, "steps": self.done,
                   "wall_time_s": wall_s}
         try:
-            busy = self.link.busy_ratio() if self.link is not None else None
-            result.update(summary.summarize(self.out, self.scenario, self.collisions, wall_s, busy))
+            result.update(summary.summarize(self.out, self.scenario, self.collisions, wall_s, self._network_facts()))
+            for i, vid in enumerate(self.ids):
+                if vid in result["vehicles"]:
+                    result["vehicles"][vid]["arrived_s"] = self.world.arrived_s.get(i) if self.world else None
+                    result["vehicles"][vid]["teleported"] = self.world.teleported.get(i, 0) if self.world else 0
             result["transport"] = {"kind": self.scenario.transport.kind,
                                    **(self.transport.counters if self.transport is not None else {})}
             result["warnings"] = summary.warnings(result, self.scenario)
@@ -280,37 +288,16 @@ def run(scenario: Scenario, out: Path, gui: bool = False, quiet: bool = False, o
     return Run(scenario, out, gui, quiet, overwrite).execute()
 
 
-def _delivery(a: Arrival) -> wire.Delivery:
-    """An arrival as the wire's Delivery to a vehicle on the same road as its sender (the report's
-    position is where it lies along the receiver's route too)."""
-    if isinstance(a.content, wire.StateReport):
-        return wire.Delivery(a.t_rx_s, a.hops, a.content.x_m, a.content, None)
-    return wire.Delivery(a.t_rx_s, a.hops, None, None, a.content)
-
-
-def _sends(truth, replies: list[wire.VehicleReply], clocks: list[BeaconClock], app_serials: list[int],
-           ids: list[str], scenario: Scenario, t_s: float, step_s: float) -> list[Send]:
-    """The state beacons of the step (positions extrapolated with the own speed, the command just
-    given) and the vehicles' application messages, vehicle by vehicle."""
-    out = []
-    size = scenario.beacon.size_bytes
+def _modes(replies: list[wire.VehicleReply], n: int) -> list[int | None]:
+    out: list[int | None] = [None] * n
     for r in replies:
-        i = r.vehicle
-        x, v, a, t0 = float(truth.x_m[i]), float(truth.v_mps[i]), float(truth.a_mps2[i]), truth.t_s
-        first = clocks[i].serial
-        for j, off in enumerate(clocks[i].offsets(t_s, step_s)):
-            report = wire.StateReport(ids[i], first + j, t0 + off, x + v * off, v, a, r.u_mps2, None, None, None)
-            out.append(Send(i, off, t0 + off, size, report))
-        for m in r.messages:
-            app = wire.AppMessage(ids[i], app_serials[i], t0 + m.offset_s, m.psid, m.msg_class, m.payload)
-            app_serials[i] += 1
-            out.append(Send(i, m.offset_s, t0 + m.offset_s, len(m.payload), app, m.psid, m.msg_class,
-                            m.access_category, m.relay))
+        out[r.vehicle] = r.mode
     return out
 
 
 def _rows(ids, controllers, before, after, replies: list[wire.VehicleReply], ticks, alpha_oracle) -> dict[str, list]:
-    """Vehicle rows of one step: state at t_k, the command over [t_k, t_{k+1}) and a as applied."""
+    """Vehicle rows of one step (the vehicles on the road): state at t_k, the command over
+    [t_k, t_{k+1}) and a as applied."""
     index = [r.vehicle for r in replies]
     return {
         "t_s": [before.t_s] * len(replies), "vehicle": [ids[i] for i in index],
@@ -318,23 +305,32 @@ def _rows(ids, controllers, before, after, replies: list[wire.VehicleReply], tic
         "a_mps2": after.a_mps2[index].tolist(), "u_mps2": [r.u_mps2 for r in replies],
         "gap_m": before.gap_m[index].tolist(), "rel_speed_mps": before.rel_speed_mps[index].tolist(),
         "mode": [r.mode for r in replies], "alpha_t": [r.alpha_t for r in replies],
-        "alpha_t_oracle": [alpha_oracle[i] if r.mode is not None else None for i, r in zip(index, replies)],
+        "alpha_t_oracle": [alpha_oracle.get(i) for i in index],
         "v_n": [r.v_n for r in replies], "n_ahead": [r.n_ahead for r in replies],
         "knowledge_age_s": [r.knowledge_age_s for r in replies], "guarded": [r.guarded for r in replies],
         "deliveries": [len(t.deliveries) for t in ticks], "accepted": [r.accepted for r in replies],
         "controller": [controllers[i] for i in index], "degraded": [r.degraded for r in replies],
+        "lane": before.lane[index].tolist(), "edge": [before.edge[i] for i in index],
+        "pos_x_m": before.pos_x_m[index].tolist(), "pos_y_m": before.pos_y_m[index].tolist(),
+        "heading_deg": before.heading_deg[index].tolist(), "leader": [before.leader[i] for i in index],
     }
 
 
-def _aoi(ids: list[str], t_s: float, arrivals: list[list[Arrival]], newest: list[dict[str, float]]) -> dict[str, list]:
+def _report(content):
+    """The StateReport a network message carries, None for an application message."""
+    return getattr(content, "report", None)
+
+
+def _aoi(ids: list[str], t_s: float, handed, newest: list[dict[str, float]]) -> dict[str, list]:
     """Age of information at t_s of every source each vehicle has heard, after this step's
     hand-over (``newest`` is updated: per vehicle, source -> the newest generation time held)."""
     out = {"t_s": [], "vehicle": [], "source": [], "aoi_s": []}
-    for i, items in enumerate(arrivals):
+    for i, items in zip(*handed):
         held = newest[i]
         for a in items:
-            if isinstance(a.content, wire.StateReport) and a.content.t_gen_s > held.get(a.content.source, -math.inf):
-                held[a.content.source] = a.content.t_gen_s
+            r = _report(a.content)
+            if r is not None and r.t_gen_s > held.get(r.source, -math.inf):
+                held[r.source] = r.t_gen_s
         for source, t_gen in held.items():
             out["t_s"].append(t_s)
             out["vehicle"].append(ids[i])
@@ -343,14 +339,35 @@ def _aoi(ids: list[str], t_s: float, arrivals: list[list[Arrival]], newest: list
     return out
 
 
-def _handed(arrivals: list[list[Arrival]], t_s: float) -> dict[str, list]:
+def _handed(world: World, handed, t_s: float) -> dict[str, list]:
     """The arrivals handed to the controllers at t_s, as messages.parquet rows."""
-    out = {"time_s": [], "node": [], "source": [], "serial": [], "delay_s": []}
-    for node, items in enumerate(arrivals):
+    out = {c: [] for c in HANDED_COLUMNS}
+    for i, items in zip(*handed):
+        node = world.nodes.of_vehicle[i] if i in world.nodes.of_vehicle else -1
         for a in items:
+            r = _report(a.content)
             out["time_s"].append(t_s)
             out["node"].append(node)
             out["source"].append(a.source)
             out["serial"].append(a.serial)
-            out["delay_s"].append(t_s - a.content.t_gen_s)
+            out["delay_s"].append(t_s - (r.t_gen_s if r is not None else a.content.t_gen_s))
+            out["psid"].append(PSID_BSM if r is not None else a.content.psid)
+            out["msg_class"].append(CLASS_CODE["road_safety" if r is not None else a.content.msg_class])
     return out
+
+
+def _traffic(snap, equipped: dict[str, int]) -> dict[str, list]:
+    """The background vehicles' rows of traffic.parquet at one instant."""
+    n = len(snap.vehicle)
+    return {"t_s": [snap.t_s] * n, "vehicle": snap.vehicle, "vtype": snap.vtype, "edge": snap.edge,
+            "lane": snap.lane.tolist(), "x_m": snap.x_m.tolist(), "pos_x_m": snap.pos_x_m.tolist(),
+            "pos_y_m": snap.pos_y_m.tolist(), "v_mps": snap.v_mps.tolist(), "a_mps2": snap.a_mps2.tolist(),
+            "equipped": [v in equipped for v in snap.vehicle]}
+
+
+def _channel(world: World, t0_s: float, t1_s: float) -> dict[str, list]:
+    """Each present node's channel busy ratio over [t0_s, t1_s) (channel.parquet rows)."""
+    busy = world.link.busy_between(t0_s, t1_s)
+    nodes = np.flatnonzero(np.isfinite(busy))
+    return {"t_s": [t0_s] * nodes.size, "node": nodes.tolist(), "vehicle": [world.nodes.names[j] for j in nodes.tolist()],
+            "busy_ratio": busy[nodes].tolist()}

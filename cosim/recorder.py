@@ -17,6 +17,7 @@ import pyarrow as pa
 from cosim.parquet import PartWriter, names_at, numbers_array, optional_array, strings
 from netmodel.trace import COLUMNS as TRACE_COLUMNS
 from netmodel.trace import Kind, Reason, Trace
+from netmodel.wsmp import MESSAGE_CLASSES
 
 FLUSH_EVERY_S = 1.0
 """Simulated time between two parts of a trace at most, s."""
@@ -27,22 +28,27 @@ VEHICLE_SCHEMA = pa.schema([
     ("rel_speed_mps", pa.float64()), ("mode", pa.int8()), ("alpha_t", pa.float64()),
     ("alpha_t_oracle", pa.float64()), ("v_n", pa.float64()), ("n_ahead", pa.int32()),
     ("knowledge_age_s", pa.float64()), ("guarded", pa.bool_()), ("deliveries", pa.int32()),
-    ("accepted", pa.int32()), ("controller", pa.string()), ("degraded", pa.bool_()),
+    ("accepted", pa.int32()), ("controller", pa.string()), ("degraded", pa.bool_()), ("lane", pa.int16()),
+    ("edge", pa.string()), ("pos_x_m", pa.float64()), ("pos_y_m", pa.float64()), ("heading_deg", pa.float64()),
+    ("leader", pa.string()),
 ])
 """One row per vehicle and step: state at t_s (SUMO), the command held over [t_s, t_s + step)
 (u as commanded, a as SUMO applied it), what the controller used, the V2X deliveries it got."""
 
+HANDED_COLUMNS = ("time_s", "node", "source", "serial", "delay_s", "psid", "msg_class")
+"""Columns a hand-over row sets (``msg_class`` as its index in MESSAGE_CLASSES)."""
 HANDED_OVER = "handed_over"
 """Extra kind in messages.parquet: a delivered message handed to the controller at a step."""
 _FLOAT_COLUMNS = ("time_s", "rx_power_dbm", "sinr_db", "delay_s")
-_INT_COLUMNS = ("node", "source", "serial", "sender", "hops")
+_INT_COLUMNS = ("node", "source", "serial", "sender", "hops", "psid")
 _KIND_NAMES = strings([k.name.lower() for k in Kind] + [HANDED_OVER])
 _REASON_NAMES = strings([r.name.lower() for r in Reason])
+_CLASS_NAMES = strings(list(MESSAGE_CLASSES))
 
 
 def message_schema() -> pa.Schema:
-    fields = [(c, pa.string() if c in ("kind", "reason") else pa.int64() if c in _INT_COLUMNS else pa.float64())
-              for c in TRACE_COLUMNS]
+    fields = [(c, pa.string() if c in ("kind", "reason", "msg_class") else pa.int64() if c in _INT_COLUMNS
+               else pa.float64()) for c in TRACE_COLUMNS]
     return pa.schema(fields + [("vehicle", pa.string()), ("source_vehicle", pa.string()),
                                ("sender_vehicle", pa.string())])
 
@@ -51,6 +57,16 @@ AOI_SCHEMA = pa.schema([("t_s", pa.float64()), ("vehicle", pa.string()), ("sourc
                         ("aoi_s", pa.float64())])
 """Age of information, one row per step, vehicle and source it has heard: t_s minus the generation
 time of the newest report from ``source`` that ``vehicle`` holds at t_s (s)."""
+
+
+TRAFFIC_SCHEMA = pa.schema([("t_s", pa.float64()), ("vehicle", pa.string()), ("vtype", pa.string()),
+                            ("edge", pa.string()), ("lane", pa.int16()), ("x_m", pa.float64()),
+                            ("pos_x_m", pa.float64()), ("pos_y_m", pa.float64()), ("v_mps", pa.float64()),
+                            ("a_mps2", pa.float64()), ("equipped", pa.bool_())])
+"""Background vehicles (SUMO-driven), all of them every ``traffic.record_every_s``."""
+CHANNEL_SCHEMA = pa.schema([("t_s", pa.float64()), ("node", pa.int64()), ("vehicle", pa.string()),
+                            ("busy_ratio", pa.float64())])
+"""Each network node's channel busy ratio (RX, CCA busy or own TX) over [t_s, t_s + 1 s)."""
 
 
 class _Table:
@@ -82,25 +98,19 @@ class _Table:
 
 class Recorder:
     """Writes one run's traces into ``out``: vehicles, messages (the network's trace and the
-    hand-overs), aoi; ``names[i]`` is the id of network node i (``name_node`` adds nodes that
-    appear later)."""
+    hand-overs), aoi, traffic, channel; ``names[i]`` is the id of network node i (the list is the
+    run's own: nodes that appear later are in it when their rows are written)."""
 
     def __init__(self, out: Path, names: list[str], trace: Trace, step_s: float) -> None:
         self.out, self.trace = Path(out), trace
-        self.names: list[str] = list(names)
-        self.tables = {"vehicles": _Table(PartWriter(self.out, "vehicles", VEHICLE_SCHEMA)),
-                       "aoi": _Table(PartWriter(self.out, "aoi", AOI_SCHEMA))}
+        self.names = names
+        self.tables = {name: _Table(PartWriter(self.out, name, schema)) for name, schema in (
+            ("vehicles", VEHICLE_SCHEMA), ("aoi", AOI_SCHEMA), ("traffic", TRAFFIC_SCHEMA), ("channel", CHANNEL_SCHEMA))}
         self.messages = PartWriter(self.out, "messages", message_schema())
         self.flush_steps = max(1, int(FLUSH_EVERY_S / step_s + 1e-9))
-        self._handed: dict[str, list] = {c: [] for c in ("time_s", "node", "source", "serial", "delay_s")}
+        self._handed: dict[str, list] = {c: [] for c in HANDED_COLUMNS}
         self._steps = 0
         self.closed = False
-
-    def name_node(self, node: int, vehicle_id: str) -> None:
-        """Network node ``node`` (the next index) is ``vehicle_id``."""
-        if node != len(self.names):
-            raise ValueError(f"node {node}: nodes are named in order, the next is {len(self.names)}")
-        self.names.append(vehicle_id)
 
     def step(self, rows: dict[str, dict[str, list]], handed: dict[str, list]) -> None:
         """Add one step's rows of each table (``rows["vehicles"]``, ...) and its handed-over
@@ -137,6 +147,7 @@ class Recorder:
                for f in self.messages.schema if f.type != pa.string()}
         msg["kind"] = names_at(_KIND_NAMES, data["kind"])
         msg["reason"] = names_at(_REASON_NAMES, np.where(data["reason"] == 0, -1, data["reason"]))
+        msg["msg_class"] = names_at(_CLASS_NAMES, data["msg_class"])
         names = strings(self.names)
         for col, name in (("node", "vehicle"), ("source", "source_vehicle"), ("sender", "sender_vehicle")):
             msg[name] = names_at(names, data[col])

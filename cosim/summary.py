@@ -7,8 +7,11 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from dataclasses import dataclass
+
 from cosim import results
 from cosim.parquet import numbers_of
+from netmodel.trace import Kind, Reason
 
 BRAKE_MPS2 = -0.01
 """A command below this is braking (first_brake_s); above -BRAKE_MPS2 it accelerates."""
@@ -74,13 +77,13 @@ def _vehicle(rows: dict, step_s: float) -> dict:
     }
 
 
-def _leader_to_tail(kind, source, node, delay_s, hops, n_vehicles: int) -> dict:
-    """What the leader's WSMs (source 0) did at the last vehicle (node n-1): the share delivered,
-    hops and delay (ms) over the deliveries."""
-    generated = int(((kind == "generated") & (source == 0)).sum())
-    ok = (kind == "delivered") & (source == 0) & (node == n_vehicles - 1)
+def _leader_to_tail(kind, source, node, delay_s, hops, leader: int, tail: int) -> dict:
+    """What the leader's WSMs (node ``leader``) did at the last vehicle (node ``tail``): the share
+    delivered, hops and delay (ms) over the deliveries."""
+    generated = int(((kind == "generated") & (source == leader)).sum())
+    ok = (kind == "delivered") & (source == leader) & (node == tail)
     d_ms, h = delay_s[ok] * 1e3, hops[ok]
-    return {"delivered_ratio": int(ok.sum()) / generated if generated and n_vehicles > 1 else None,
+    return {"delivered_ratio": int(ok.sum()) / generated if generated and leader != tail else None,
             "hops_min": int(h.min()) if h.size else None, "hops_max": int(h.max()) if h.size else None,
             "hops_mean": float(h.mean()) if h.size else None,
             "delay_ms": {q: (float(np.percentile(d_ms, p)) if d_ms.size else None)
@@ -132,34 +135,57 @@ def _is(column: tuple[np.ndarray, list[str]], value: str) -> np.ndarray:
     return codes == names.index(value) if value in names else np.zeros(codes.size, dtype=bool)
 
 
-def _network(folder: Path, n_vehicles: int) -> dict:
+def _network(folder: Path, network) -> dict:
+    """Network figures: counts from the network's own tally (exact at every trace level), delays
+    from the delivered rows (float64) or, when they were not recorded, from the tally's (float32);
+    ``network``: a ``NetworkFacts`` (None before the network existed)."""
     names = ["kind", "delay_s", "source", "node", "hops"]
     m = _columns(folder, "messages", names) or {"kind": (np.zeros(0, np.int64), []),
-                                   **{k: np.zeros(0) for k in names[1:]}}
-    kind, delay = m["kind"], m["delay_s"]
-    count = lambda k: int(_is(kind, k).sum())  # noqa: E731
+                                                **{k: np.zeros(0) for k in names[1:]}}
+    kind = m["kind"]
+    rows = lambda k: int(_is(kind, k).sum())  # noqa: E731
+    if network is None:
+        return {"generated": 0, "delivered": 0, "pdr": None, "delay_ms": {}, "leader_to_tail": None}
+    trace = network.trace
+    count = lambda k: trace.count(Kind[k.upper()])  # noqa: E731
     generated, delivered = count("generated"), count("delivered")
-    d_ms = delay[_is(kind, "delivered")] * 1e3
+    own_echo = trace.count(Kind.DUPLICATE_DROPPED, Reason.OWN_ECHO)
+    recorded = rows("delivered") == delivered
+    d_ms = (m["delay_s"][_is(kind, "delivered")] if recorded else trace.delivered_delays_s().astype(float)) * 1e3
     pct = (lambda q: float(np.percentile(d_ms, q)) if d_ms.size else None)
+    budget = count("budget_dropped")
+    n = network.nodes
     return {
         "generated": generated, "delivered": delivered,
-        "pdr": delivered / (generated * (n_vehicles - 1)) if generated and n_vehicles > 1 else None,
+        "pdr": delivered / (generated * (n - 1)) if generated and n > 1 else None,
         "delay_ms": {"p50": pct(50), "p95": pct(95), "p99": pct(99),
                      "max": float(d_ms.max()) if d_ms.size else None},
-        "budget_violations": count("budget_dropped"),
-        "budget_dropped_share": (count("budget_dropped") / (delivered + count("budget_dropped"))
-                                 if delivered + count("budget_dropped") else None),
-        "duplicates_suppressed": count("duplicate_dropped"),
+        "budget_violations": budget,
+        "budget_dropped_share": budget / (delivered + budget) if delivered + budget else None,
+        "duplicates_suppressed": count("duplicate_dropped") - own_echo, "own_echo_dropped": own_echo,
         "stale_dropped": count("stale_dropped"), "lost_impairment": count("lost"),
         "forwarded": count("forwarded"), "transmissions": count("tx_start"),
         "leader_to_tail": _leader_to_tail(np.array(kind[1], dtype=object)[kind[0]], m["source"], m["node"],
-                                          delay, m["hops"], n_vehicles),
+                                          m["delay_s"], m["hops"], network.leader, network.tail)
+        if recorded and network.leader is not None and network.tail is not None else None,
     }
 
 
-def summarize(out: Path, scenario, collisions: list, wall_s: float, busy_ratio=None) -> dict:
+@dataclass(frozen=True)
+class NetworkFacts:
+    """What the summary needs of a run's network: its trace (with the tally), how many nodes took
+    part, the nodes of the leader and of the last vehicle, the busy ratios per node."""
+
+    trace: object
+    nodes: int
+    leader: int | None
+    tail: int | None
+    busy_ratio: object = None
+
+
+def summarize(out: Path, scenario, collisions: list, wall_s: float, network: NetworkFacts | None = None) -> dict:
     """The metrics of the tables written to ``out`` so far (a failed run summarises its part);
-    ``busy_ratio``: per-vehicle channel busy ratios, if the network ran."""
+    ``network``: what the summary needs of the network, if it ran."""
     cols = _columns(out, "vehicles")
     step = scenario.run.step_s
     per_vehicle, simulated, min_gap, accel = {}, 0.0, None, {}
@@ -180,8 +206,8 @@ def summarize(out: Path, scenario, collisions: list, wall_s: float, busy_ratio=N
         "real_time_factor": simulated / wall_s if wall_s > 0 else None,
         "vehicles": per_vehicle, "platoon": string_gains(accel, [v.id for v in scenario.vehicles]),
         "network": {
-            **_network(out, len(scenario.vehicles)),
-            **_busy(busy_ratio)},
+            **_network(out, network),
+            **_busy(network.busy_ratio if network is not None else None)},
     }
 
 

@@ -239,16 +239,14 @@ TRACE_LEVELS = ("events", "deliveries", "summary")
 class TraceConfig:
     """``[trace]``: what messages.parquet holds (``events``: every network event; ``deliveries``:
     the network layer's verdicts and the hand-overs; ``summary``: no message rows, counts in
-    summary.json only) and whether ``frames.pcap`` is written (``pcap``; one record per
-    transmission, and with ``pcap_receptions`` one per successful reception with its power)."""
+    summary.json only) and whether ``frames.pcap`` is written (``pcap``: one record per
+    transmission, as on the air)."""
 
     level: str = "events"
     pcap: bool = False
-    pcap_receptions: bool = False
 
     def __post_init__(self):
         check(self.level in TRACE_LEVELS, "level", self.level, f"must be one of {', '.join(map(repr, TRACE_LEVELS))}")
-        check(self.pcap or not self.pcap_receptions, "pcap_receptions", self.pcap_receptions, "needs pcap = true")
 
 
 @dataclass(frozen=True)

@@ -1,13 +1,16 @@
-"""The network model between the vehicles, advanced one co-simulation step at a time."""
+"""The network model between the nodes of a run, advanced one co-simulation step at a time."""
 from __future__ import annotations
 
+from contextlib import ExitStack
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import simpy
 
 from netmodel.config import NetworkConfig
 from netmodel.network import Network
+from netmodel.pcap import PcapWriter
 from netmodel.phy import call_at
 from netmodel.trace import Trace
 from netmodel.wsmp import PSID_BSM
@@ -43,29 +46,38 @@ class Arrival:
 
 
 class V2xLink:
-    """One netmodel ``Network`` whose nodes are the vehicles (node i = vehicle ``ids[i]``).
+    """One netmodel ``Network`` whose nodes are the run's nodes (``cosim.nodes``).
 
-    Positions on a straight road are (x, 0); on a ring of circumference L they lie on the circle.
-    During a step the network uses each vehicle's position extrapolated with its speed to the
-    middle of the step (a vehicle moves 3.6 m in 0.1 s at 36 m/s).
+    ``level`` is the trace level (netmodel ``Trace.LEVELS``); with ``pcap`` every transmission is
+    written to that file (``payload(content) -> bytes`` gives the bytes of a message's payload).
     """
 
-    def __init__(self, config: NetworkConfig, ids: list[str], road_kind: str, road_length_m: float,
-                 seed: int) -> None:
-        self.ids = list(ids)
-        self.index = {vid: i for i, vid in enumerate(self.ids)}
+    def __init__(self, config: NetworkConfig, positions_m, headings_deg, seed: int,
+                 level: str = "events", pcap: Path | None = None, payload=None) -> None:
         self.env = simpy.Environment()
-        self.trace = Trace()
-        self._ring_radius_m = road_length_m / (2 * np.pi) if road_kind == "ring" else None
-        self.net = Network(self.env, config, self._coords(np.zeros(len(ids))), seed=seed,
+        self.trace = Trace.at_level(level)
+        self.net = Network(self.env, config, np.asarray(positions_m, dtype=float).reshape(-1, 2), seed=seed,
                            trace=self.trace, on_deliver=self._on_deliver)
-        self._inbox: list[list[Arrival]] = [[] for _ in self.ids]
+        self._inbox: list[list[Arrival]] = [[] for _ in range(self.net.n)]
+        self._stack = ExitStack()
+        if pcap is not None:
+            self.pcap = self._stack.enter_context(PcapWriter(pcap, config, payload))
+            self.net.listen(on_air=self.pcap.transmission)
+        self.net.set_positions(self.net.positions_m, headings_deg)
 
-    def _coords(self, x_m: np.ndarray) -> np.ndarray:
-        if self._ring_radius_m is None:
-            return np.c_[x_m, np.zeros_like(x_m)]
-        theta = x_m / self._ring_radius_m
-        return self._ring_radius_m * np.c_[np.cos(theta), np.sin(theta)]
+    @property
+    def n(self) -> int:
+        return self.net.n
+
+    def add(self, position_m, heading_deg: float, tx_power_dbm: float | None = None) -> int:
+        """A node joins now; its index."""
+        node = self.net.add_node(position_m, tx_power_dbm, heading_deg)
+        self._inbox.append([])
+        return node
+
+    def remove(self, node: int) -> None:
+        """A node leaves now (its queued frames are dropped, it hears nothing more)."""
+        self.net.remove_node(node)
 
     def _on_deliver(self, node: int, wsm, t_s: float) -> None:
         self._inbox[node].append(Arrival(wsm.content, wsm.source, wsm.serial, t_s, wsm.hop_count + 1))
@@ -75,21 +87,31 @@ class V2xLink:
         SimPy process per message (which takes two more events, its start and its end). A time
         a rounding error before now (the step's start computed two ways) is now."""
         delay = t_s - self.env.now
-        call_at(self.env, 0.0 if -1e-9 < delay < 0.0 else delay, lambda _ev: self.net.send(
-            s.node, s.size_bytes, psid=s.psid, generated_s=s.generated_s, access_category=s.access_category,
-            message_class=s.msg_class, content=s.content))
+        call_at(self.env, 0.0 if -1e-9 < delay < 0.0 else delay, lambda _ev: self._send(s))
 
-    def advance(self, t_s: float, step_s: float, x_m: np.ndarray, v_mps: np.ndarray,
-                sends: list[Send]) -> list[list[Arrival]]:
-        """Generate ``sends`` at their times in [t_s, t_s + step_s), run the network to
-        t_s + step_s, and return each node's arrivals of the step."""
-        self.net.set_positions(self._coords(np.asarray(x_m) + np.asarray(v_mps) * step_s / 2))
+    def _send(self, s: Send) -> None:
+        if self.net.present(s.node):  # (a node that left during the step sends nothing more)
+            self.net.send(s.node, s.size_bytes, psid=s.psid, generated_s=s.generated_s,
+                          access_category=s.access_category, message_class=s.msg_class, content=s.content,
+                          relay=s.relay)
+
+    def advance(self, t_s: float, step_s: float, positions_m, headings_deg, sends: list[Send]) -> list[list[Arrival]]:
+        """Move the nodes (positions for the step, m; headings, deg), generate ``sends`` at their
+        times in [t_s, t_s + step_s), run the network to t_s + step_s; each node's arrivals."""
+        self.net.set_positions(positions_m, headings_deg)
         for s in sends:
             self._send_at(s, t_s + s.offset_s)
         self.env.run(until=t_s + step_s)
-        inbox, self._inbox = self._inbox, [[] for _ in self.ids]
+        inbox, self._inbox = self._inbox, [[] for _ in range(self.net.n)]
         return inbox
 
     def busy_ratio(self) -> np.ndarray:
-        """Per-vehicle share of the time so far that the channel was busy (RX, CCA or own TX)."""
+        """Per-node share of its presence so far that the channel was busy (RX, CCA or own TX)."""
         return np.asarray(self.net.busy_ratio()[1])
+
+    def busy_between(self, t0_s: float, t1_s: float) -> np.ndarray:
+        """Per-node busy share of [t0_s, t1_s) (NaN for a node absent from all of it)."""
+        return np.asarray(self.net.busy_ratio_between(t0_s, t1_s)[1])
+
+    def close(self) -> None:
+        self._stack.close()
