@@ -21,15 +21,16 @@ from vehicles.acc import AccParams
 from vehicles.cacc import CaccParams
 
 
-def _lagged_double_integrator(s, tau_s: float):
-    return s * s * (tau_s * s + 1.0)  # 1 / G(s)
+def _inverse_plant(s, tau_s: float):
+    """1 / G(s) = s^2 (tau s + 1)."""
+    return s * s * (tau_s * s + 1.0)
 
 
 def cacc_gain(omega_rps, params: CaccParams, tau_s: float, theta_s: float = 0.0):
     """|Gamma(j w)| of the CACC at angular frequencies ``omega_rps`` (rad/s), delay ``theta_s`` (s)."""
     s = 1j * np.asarray(omega_rps, dtype=float)
     k = params.kp + params.kd * s
-    g_inv = _lagged_double_integrator(s, tau_s)
+    g_inv = _inverse_plant(s, tau_s)
     d = np.exp(-theta_s * s)
     return np.abs((k + d * g_inv) / ((1.0 + params.h_s * s) * (g_inv + k)))
 
@@ -38,7 +39,7 @@ def acc_gain(omega_rps, params: AccParams, tau_s: float):
     """|Gamma(j w)| of the ACC's following law at angular frequencies ``omega_rps`` (rad/s)."""
     s = 1j * np.asarray(omega_rps, dtype=float)
     k = params.kp + params.kd * s
-    return np.abs(k / (_lagged_double_integrator(s, tau_s) + k + params.kp * params.h_s * s))
+    return np.abs(k / (_inverse_plant(s, tau_s) + k + params.kp * params.h_s * s))
 
 
 def peak(gain: Callable[[np.ndarray], np.ndarray], omega_min_rps: float = 1e-3,

@@ -44,6 +44,7 @@ class Timing:
 
     @property
     def theta_s(self) -> float:
+        """The effective V2X delay of this timing, s."""
         if self.ideal:
             return 0.0
         return effective_delay(self.delay_s, self.beacon_period_s, self.step_s, self.air_time_s)
