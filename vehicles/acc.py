@@ -10,13 +10,13 @@ accelerations), with nobody sensed u_cruise; either is clipped to [-a_max, a_max
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Callable
 
 from vehicles.interface import Command, Sensing
 from vehicles.limits import VehicleLimits
 from vehicles.messages import Received
-from vehicles.validation import is_number, require
+from vehicles.validation import require_numbers
 
 
 @dataclass(frozen=True)
@@ -38,14 +38,7 @@ class AccParams:
     kv: float = 1.0
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            require(is_number(getattr(self, f.name)), f.name, getattr(self, f.name),
-                    "must be a finite number")
-        for name, positive in (("h_s", False), ("kp", True), ("kd", False),
-                               ("standstill_m", False), ("kv", True)):
-            value = getattr(self, name)
-            require(value > 0 if positive else value >= 0, name, value,
-                    f"{name} {'>' if positive else '>='} 0")
+        require_numbers(self, positive=("kp", "kv"), non_negative=("h_s", "kd", "standstill_m"))
 
 
 class Acc:

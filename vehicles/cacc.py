@@ -23,7 +23,7 @@ ahead it cruises by the ACC's cruise law, not degraded.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Callable
 
 from vehicles.acc import Acc, AccParams
@@ -31,7 +31,7 @@ from vehicles.interface import Command, Sensing
 from vehicles.knowledge import NewestReports
 from vehicles.limits import VehicleLimits
 from vehicles.messages import Received
-from vehicles.validation import is_number, require
+from vehicles.validation import is_number, require, require_numbers
 
 
 @dataclass(frozen=True)
@@ -53,14 +53,8 @@ class CaccParams:
     staleness_s: float = 0.5
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            require(is_number(getattr(self, f.name)), f.name, getattr(self, f.name),
-                    "must be a finite number")
-        for name, positive in (("h_s", True), ("kp", True), ("kd", False),
-                               ("standstill_m", False), ("staleness_s", True)):
-            value = getattr(self, name)
-            require(value > 0 if positive else value >= 0, name, value,
-                    f"{name} {'>' if positive else '>='} 0")
+        require_numbers(self, positive=("h_s", "kp", "staleness_s"),
+                        non_negative=("kd", "standstill_m"))
 
 
 class Cacc:

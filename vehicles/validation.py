@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import fields
 
 
 def is_number(value: object) -> bool:
@@ -13,3 +14,13 @@ def require(ok: bool, field: str, value: object, constraint: str) -> None:
     """Raise ``ValueError`` naming the field, the value and the constraint unless ``ok``."""
     if not ok:
         raise ValueError(f"{field} = {value!r} violates {constraint}")
+
+
+def require_numbers(obj: object, positive: tuple[str, ...], non_negative: tuple[str, ...]) -> None:
+    """Every field of the dataclass ``obj`` a finite number; those named > 0 or >= 0."""
+    for f in fields(obj):
+        require(is_number(getattr(obj, f.name)), f.name, getattr(obj, f.name), "must be a finite number")
+    for name in positive:
+        require(getattr(obj, name) > 0, name, getattr(obj, name), f"{name} > 0")
+    for name in non_negative:
+        require(getattr(obj, name) >= 0, name, getattr(obj, name), f"{name} >= 0")

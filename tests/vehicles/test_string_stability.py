@@ -45,10 +45,12 @@ def test_acc_is_string_stable_from_the_low_frequency_bound_on():
 
 def test_effective_delay():
     assert effective_delay(0.0, 0.1, 0.1) == pytest.approx(0.1)
-    assert effective_delay(0.2, 0.1, 0.05, air_time_s=0.0004) == pytest.approx(0.2754)  # 0.2 + 0.0004 + 0.05 + 0.025
+    # 0.2 + 0.0004 + 0.1 / 2 + 0.05 / 2
+    assert effective_delay(0.2, 0.1, 0.05, air_time_s=0.0004) == pytest.approx(0.2754)
 
 
-@pytest.mark.parametrize("timing", CHECKED_TIMINGS, ids=lambda t: f"T{t.step_s}-Tb{t.beacon_period_s}-d{t.delay_s}")
+@pytest.mark.parametrize("timing", CHECKED_TIMINGS,
+                         ids=lambda t: f"T{t.step_s}-Tb{t.beacon_period_s}-d{t.delay_s}")
 def test_measured_cacc_gain_matches_the_transfer_function_near_its_peak(timing):
     gain = lambda w: cacc_gain(w, CACC, TAU, timing.theta_s)
     r = run_platoon("cacc", CACC, TAU, timing, near_peak(gain, timing.step_s))
