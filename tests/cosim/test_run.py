@@ -148,7 +148,7 @@ def test_long_road_with_200_vehicles_runs(tmp_path):
 
 def test_ring_road_run_and_replot(tmp_path):
     path = tmp_path / "ring.toml"
-    path.write_text('[run]\nduration_s = 3.0\n[road]\nkind = "ring"\nlength_m = 3000.0\n'
+    path.write_text('[run]\nduration_s = 3.0\n[road]\nkind = "ring"\nlength_m = 3000.0\n[sensing]\nrange_m = 3000.0\n'
                     '[transport]\nkind = "inproc"\n[platoon]\nn = 12\nx_m = 1500.0\nv_mps = 20.0\n'
                     'equilibrium = true\n')
     from cosim.cli import main
@@ -156,10 +156,10 @@ def test_ring_road_run_and_replot(tmp_path):
     assert main(["run", str(path), "--quiet", "--out", str(tmp_path / "run")]) == 0
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["status"] == "ok" and summary["collisions"] == 0
-    # on the ring the leader senses the last vehicle ahead of it, 3000 m round
+    # on the ring the leader senses the last vehicle ahead of it, round the ring (within the sensing range)
     v = pq.read_table(tmp_path / "run" / "vehicles.parquet").to_pydict()
     leader_gaps = [g for vid, g in zip(v["vehicle"], v["gap_m"]) if vid == "v1"]
-    assert all(np.isfinite(leader_gaps))
+    assert all(g is not None and np.isfinite(g) for g in leader_gaps)
     for png in (tmp_path / "run" / "plots").glob("*.png"):
         png.unlink()
     assert main(["plot", str(tmp_path / "run")]) == 0

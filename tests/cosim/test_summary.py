@@ -18,7 +18,7 @@ def test_leader_to_tail_reads_the_leaders_wsms_at_the_last_vehicle():
     node = np.array([0, 0, 2, 2, 2, 1])
     delay = np.array([np.nan, np.nan, 0.004, 0.006, 0.001, 0.001])
     hops = np.array([-1, -1, 2, 3, 1, 1])
-    out = _leader_to_tail(kind, source, node, delay, hops, n_vehicles=3)
+    out = _leader_to_tail(kind, source, node, delay, hops, leader=0, tail=2)
     assert out["delivered_ratio"] == 1.0 and (out["hops_min"], out["hops_max"], out["hops_mean"]) == (2, 3, 2.5)
     assert np.isclose(out["delay_ms"]["p50"], 5.0) and np.isclose(out["delay_ms"]["max"], 6.0)
 
