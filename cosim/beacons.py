@@ -2,8 +2,8 @@
 an agent in any language gives the same run), and what a controlled vehicle's beacon says.
 
 Rule (docs/protocol.md): node i's beacon times come from ``numpy.random.default_rng([seed, i])``
-(PCG64): the first at U(0, 1/rate_hz), then every 1/rate_hz plus U(-jitter_s, jitter_s) when
-jitter_s > 0, one uniform per beacon, in this order.
+(PCG64): the first at U(0, 1/rate_hz) after the node joins, then every 1/rate_hz plus
+U(-jitter_s, jitter_s) when jitter_s > 0, one uniform per beacon, in this order.
 """
 from __future__ import annotations
 
@@ -32,13 +32,14 @@ class BeaconConfig:
 
 
 class BeaconClock:
-    """The beacon times of one node (index ``index`` in the run)."""
+    """The beacon times of one node (index ``index`` in the run) that joins at ``start_s`` (s)."""
 
-    def __init__(self, cfg: BeaconConfig, seed: int, index: int) -> None:
+    def __init__(self, cfg: BeaconConfig, seed: int, index: int, start_s: float = 0.0) -> None:
         self._rng = np.random.default_rng([seed, index])
         self._jitter_s = cfg.jitter_s
         self._period_s = 1.0 / cfg.rate_hz if cfg.rate_hz > 0 else math.inf
-        self._next_s = float(self._rng.uniform(0.0, self._period_s)) if cfg.rate_hz > 0 else math.inf
+        phase = float(self._rng.uniform(0.0, self._period_s)) if cfg.rate_hz > 0 else math.inf
+        self._next_s = start_s + phase
         self.serial = 0
         """Beacons generated so far (the serial number of the next one)."""
 

@@ -84,8 +84,8 @@ def _scenarios(args: argparse.Namespace) -> int:
     width = max(map(len, sc.builtin_names()))
     for name in sc.builtin_names():
         s = sc.load(name)
-        print(f"{name:<{width}} {len(s.vehicles):>4} vehicles, {s.run.duration_s:g} s, road {s.road.kind} "
-              f"{s.road.length_m:g} m, transport {s.transport.kind}")
+        print(f"{name:<{width}}  {s.description} ({len(s.vehicles)} vehicles, {s.run.duration_s:g} s, "
+              f"road {s.road.kind})")
     return 0
 
 

@@ -52,21 +52,22 @@ class Nodes:
         self._beacon, self._seed, self._share = beacon, seed, v2x_share
         self._equip = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(EQUIP_STREAM,)))
 
-    def _issue(self, name: str, beacons: bool) -> int:
+    def _issue(self, name: str, beacons: bool, t_s: float) -> int:
         node = len(self.names)
         self.names.append(name)
         if beacons:
-            self.clocks[node] = BeaconClock(self._beacon, self._seed, node)
+            self.clocks[node] = BeaconClock(self._beacon, self._seed, node, t_s)
         return node
 
-    def add_vehicle(self, index: int, vehicle_id: str) -> int:
-        node = self._issue(vehicle_id, True)
+    def add_vehicle(self, index: int, vehicle_id: str, t_s: float) -> int:
+        """A controlled vehicle joins at t_s (s); its node."""
+        node = self._issue(vehicle_id, True, t_s)
         self.of_vehicle[index] = self.node_of[index] = node
         self.vehicle_of[node] = index
         return node
 
     def add_rsu(self, rsu_id: str) -> int:
-        node = self._issue(rsu_id, False)
+        node = self._issue(rsu_id, False, 0.0)
         self.rsus.append(node)
         return node
 
@@ -77,8 +78,9 @@ class Nodes:
         draws = self._equip.random(len(background_ids))
         return [vid for vid, u in zip(background_ids, draws.tolist()) if u < self._share]
 
-    def add_background(self, vehicle_id: str) -> int:
-        node = self._issue(vehicle_id, True)
+    def add_background(self, vehicle_id: str, t_s: float) -> int:
+        """An equipped background vehicle joins at t_s (s); its node."""
+        node = self._issue(vehicle_id, True, t_s)
         self.of_background[vehicle_id] = node
         return node
 

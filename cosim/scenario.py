@@ -313,10 +313,10 @@ def load(source: str | Path, overrides: list[str] = (), seed: int | None = None,
 
 
 def identity_toml(table: dict) -> str:
-    """The TOML that identifies a resolved scenario: ``to_toml`` of ``table`` without the keys of
-    ADDED_DEFAULTS at their defaults, and with input files named by content (their sha256), not
-    by path (so the same inputs in another folder are the same run)."""
-    out = {k: dict(v) if isinstance(v, dict) else v for k, v in table.items()}
+    """The TOML that identifies a resolved scenario: ``to_toml`` of ``table`` without its
+    description, without the keys of ADDED_DEFAULTS at their defaults, and with input files named
+    by content (their sha256), not by path (so the same inputs in another folder are the same run)."""
+    out = {k: dict(v) if isinstance(v, dict) else v for k, v in table.items() if k != "description"}
     for (section, key), default in ADDED_DEFAULTS.items():
         if isinstance(out.get(section), dict) and out[section].get(key) == default:
             del out[section][key]

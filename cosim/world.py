@@ -67,7 +67,7 @@ class World:
             truth = self.sim.truth()
             first = np.flatnonzero(truth.present)
             for i in first.tolist():
-                self.nodes.add_vehicle(i, self.ids[i])
+                self.nodes.add_vehicle(i, self.ids[i], truth.t_s)
             self.link = V2xLink(s.network, np.c_[truth.pos_x_m[first], truth.pos_y_m[first]],
                                 truth.heading_deg[first], run_cfg.seed, s.trace.level,
                                 run_dir / "frames.pcap" if s.trace.pcap else None, payload_bytes)
@@ -106,8 +106,8 @@ class World:
             at = {vid: k for k, vid in enumerate(t.ids)}
             for vid in equipped:
                 k = at[vid]
-                self._add_node(self.nodes.add_background(vid), (t.pos_x_m[k], t.pos_y_m[k]), t.heading_deg[k],
-                               t.v_mps[k])
+                self._add_node(self.nodes.add_background(vid, t.t_s), (t.pos_x_m[k], t.pos_y_m[k]),
+                               t.heading_deg[k], t.v_mps[k])
 
     # -- the controllers' view -----------------------------------------------------------------
     def sensing(self, truth, i: int) -> wire.Sensing:
@@ -216,7 +216,7 @@ class World:
         for vid in events.departed:
             i = self.ids.index(vid)
             if i not in self.nodes.of_vehicle:
-                self._add_node(self.nodes.add_vehicle(i, vid), (after.pos_x_m[i], after.pos_y_m[i]),
+                self._add_node(self.nodes.add_vehicle(i, vid, after.t_s), (after.pos_x_m[i], after.pos_y_m[i]),
                                after.heading_deg[i], after.v_mps[i])
         for vid in events.arrived:
             i = self.ids.index(vid)
