@@ -1,0 +1,112 @@
+"""What every figure shares: the rc style, vehicle colours, plain-number tick labels, text colour
+for contrast with a cell, and saving a figure as PNG."""
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib import colormaps
+from matplotlib.colors import to_rgb
+from matplotlib.ticker import FixedLocator, FuncFormatter, LogLocator, NullFormatter
+
+# Okabe & Ito's colour-blind-safe palette (black last: it is the annotation colour)
+PALETTE = ["#0072B2", "#E69F00", "#009E73", "#D55E00", "#CC79A7", "#56B4E9", "#F0E442", "#000000"]
+MAX_LEGEND = 10
+"""Up to this many vehicles get palette colours and a legend; more get a colour ramp and a bar."""
+DPI = 120
+
+STYLE = {
+    "figure.dpi": DPI, "savefig.dpi": DPI, "font.size": 9, "axes.titlesize": 10,
+    "figure.titlesize": 11, "figure.titleweight": "bold", "legend.fontsize": 7.5,
+    "axes.grid": True, "grid.alpha": 0.3, "axes.axisbelow": True,
+    "axes.prop_cycle": plt.cycler(color=PALETTE),
+    "axes.formatter.useoffset": False, "axes.formatter.limits": (-4, 6),
+    "axes.formatter.use_mathtext": False,
+    "lines.linewidth": 1.2, "image.cmap": "viridis", "figure.constrained_layout.use": True,
+}
+
+
+def styled(draw):
+    """Run a figure function under STYLE (the caller's rcParams stay as they were)."""
+    @functools.wraps(draw)
+    def wrapper(*args, **kwargs):
+        with plt.rc_context(STYLE):
+            return draw(*args, **kwargs)
+    return wrapper
+
+
+def vehicle_colours(ids: list[str]) -> dict[str, tuple]:
+    """One colour per vehicle, the same in every figure of a run: the palette for a few vehicles,
+    a ramp (front to back) for many."""
+    if len(ids) <= MAX_LEGEND:
+        return {v: to_rgb(PALETTE[i % (len(PALETTE) - 1)]) for i, v in enumerate(ids)}
+    ramp = colormaps["viridis"]
+    return {v: ramp(i / max(1, len(ids) - 1))[:3] for i, v in enumerate(ids)}
+
+
+def vehicle_key(fig, ax, ids: list[str], colours: dict[str, tuple], **legend) -> None:
+    """A legend for a few vehicles; for many a colour bar of their place, front to back."""
+    if not ids:
+        return
+    if len(ids) <= MAX_LEGEND:
+        handles, labels = ax.get_legend_handles_labels()
+        if handles:
+            ax.legend(**{"ncol": 2 if len(handles) > 5 else 1, **legend})
+        return
+    mappable = plt.cm.ScalarMappable(cmap="viridis", norm=plt.Normalize(1, len(ids)))
+    bar = fig.colorbar(mappable, ax=ax, pad=0.01)
+    bar.set_label(f"vehicle place (1 = {ids[0]}, {len(ids)} = {ids[-1]})")
+
+
+def plain_log_axis(axis, ticks=None) -> None:
+    """Log-scale ``axis`` (ax.xaxis / ax.yaxis) labelled with plain numbers (2, 8, 16; never
+    2×10⁰); ``ticks`` fixes where the labels go."""
+    axis.set_major_locator(FixedLocator(list(ticks)) if ticks is not None else LogLocator(subs=(1, 2, 5)))
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    axis.set_minor_formatter(NullFormatter())
+
+
+def text_colour(rgba) -> str:
+    """Black or white, whichever contrasts more with a cell of colour ``rgba`` (WCAG luminance)."""
+    rgb = np.asarray(to_rgb(rgba))
+    linear = np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4)
+    luminance = float(linear @ [0.2126, 0.7152, 0.0722])
+    return "black" if (luminance + 0.05) / 0.05 >= 1.05 / (luminance + 0.05) else "white"
+
+
+def annotate_cells(ax, x_centres, y_centres, values: np.ndarray, mesh, spec: str = ".3g") -> None:
+    """Write each cell's value (``–`` where NaN) in the colour that contrasts with the cell."""
+    for (i, j), v in np.ndenumerate(values):
+        if np.isfinite(v):
+            ax.text(x_centres[j], y_centres[i], format(v, spec), ha="center", va="center", fontsize=7,
+                    color=text_colour(mesh.cmap(mesh.norm(v))))
+        else:
+            ax.text(x_centres[j], y_centres[i], "–", ha="center", va="center", fontsize=7, color="black")
+
+
+def edges(centres) -> np.ndarray:
+    """Cell edges around sorted ``centres``: midpoints, the outer ones mirrored (one cell: ±0.5)."""
+    c = np.asarray(centres, dtype=float)
+    if c.size == 1:
+        return np.array([c[0] - 0.5, c[0] + 0.5])
+    mid = (c[1:] + c[:-1]) / 2
+    return np.concatenate([[c[0] - (mid[0] - c[0])], mid, [c[-1] + (c[-1] - mid[-1])]])
+
+
+def no_data(ax, why: str) -> None:
+    """An empty panel that says why it is empty."""
+    ax.text(0.5, 0.5, why, ha="center", va="center", transform=ax.transAxes, color="0.35", wrap=True)
+    ax.set_xticks([])
+    ax.set_yticks([])
+    ax.grid(False)
+
+
+def save(fig, path: Path) -> Path:
+    """Write ``fig`` to ``path`` (PNG) and close it."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
