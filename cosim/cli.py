@@ -63,9 +63,31 @@ def _plot(args: argparse.Namespace) -> int:
         params = replace(AutomatonParams(), emergency=args.emergency)
         print(f"wrote {plot_domains(args.out or Path('domains.png'), params, args.v_lead, args.alpha_t, args.x1_max)}")
         return 0
+    from cosim import report
     from cosim.plots.run import plot_run
 
-    for path in plot_run(Path(args.target)):
+    folder = Path(args.target)
+    if args.run is not None:
+        folder = report.sweep_run(folder, args.run)
+    elif report.is_sweep(folder):
+        raise ValueError(f"{folder} is a sweep folder: choose a run with --run INDEX (runs.parquet column index)")
+    for path in plot_run(folder):
+        print(f"wrote {path}")
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from cosim import report
+
+    folder = Path(args.folder)
+    if args.run is not None:
+        written = [report.write_run_report(report.sweep_run(folder, args.run)), report.write_sweep_index(folder)]
+    elif report.is_sweep(folder):
+        written = ([report.write_study_report(folder), folder / "index.html"] if (folder / "report.md").is_file()
+                   else [report.write_sweep_index(folder)])
+    else:
+        written = [report.write_run_report(folder)]
+    for path in dict.fromkeys(written):
         print(f"wrote {path}")
     return 0
 
@@ -90,14 +112,20 @@ def build_parser() -> argparse.ArgumentParser:
     scen.set_defaults(func=_scenarios)
 
     plot = sub.add_parser("plot", help="draw figures: 'domains' (the paper's Figure 2) or a results folder")
-    plot.add_argument("target", help="'domains', or a results folder to re-draw its plots/")
+    plot.add_argument("target", help="'domains', or a results folder (or a sweep folder with --run) to re-draw its plots/")
     plot.add_argument("--out", type=Path, help="PNG file for 'domains' (default domains.png)")
     plot.add_argument("--v-lead", type=float, default=18.0, help="domains: leader speed x3, m/s")
     plot.add_argument("--alpha-t", type=float, default=1.0, help="domains: time-headway factor alpha_T")
     plot.add_argument("--x1-max", type=float, default=320.0, help="domains: top of the x1 axis, m")
     plot.add_argument("--emergency", choices=["paper", "stopping"], default="paper",
                       help="domains: Delta E as printed, or the corrected stopping-distance variant")
+    plot.add_argument("--run", type=int, metavar="INDEX", help="in a sweep folder: the run with this index")
     plot.set_defaults(func=_plot)
+
+    rep = sub.add_parser("report", help="(re)write report.html of a run, a study or a sweep (index.html)")
+    rep.add_argument("folder", type=Path, help="a results folder, or a sweep or study folder")
+    rep.add_argument("--run", type=int, metavar="INDEX", help="in a sweep folder: the run with this index")
+    rep.set_defaults(func=_report)
 
     netexp.register(sub)
     for plugin in entry_points(group=COMMAND_PLUGINS):  # e.g. experiments' sweep and study

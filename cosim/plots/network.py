@@ -9,8 +9,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from cosim.plots.data import RunData
-from cosim.plots.style import (MAX_LEGEND, annotate_cells, no_data, plain_log_axis, save, styled,
-                               vehicle_colours, vehicle_key)
+from cosim.plots.cells import annotate_cells
+from cosim.plots.style import MAX_LEGEND, no_data, plain_log_axis, save, styled, vehicle_colours, vehicle_key
 
 MAX_ANNOTATED = 12
 """Links matrices up to this many rows and columns get their values written in the cells."""

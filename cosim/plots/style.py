@@ -13,6 +13,10 @@ from matplotlib.ticker import FixedLocator, FuncFormatter, LogLocator, NullForma
 
 # Okabe & Ito's colour-blind-safe palette (black last: it is the annotation colour)
 PALETTE = ["#0072B2", "#E69F00", "#009E73", "#D55E00", "#CC79A7", "#56B4E9", "#F0E442", "#000000"]
+MARKERS = "osD^v<>p"
+"""Series markers, in order (figures read in black and white too)."""
+DODGE_SHARE = 0.02
+"""Sideways shift between neighbouring series of a dodged plot, as a share of the x span."""
 MAX_LEGEND = 10
 """Up to this many vehicles get palette colours and a legend; more get a colour ramp and a bar."""
 DPI = 120
@@ -68,31 +72,12 @@ def plain_log_axis(axis, ticks=None) -> None:
     axis.set_minor_formatter(NullFormatter())
 
 
-def text_colour(rgba) -> str:
-    """Black or white, whichever contrasts more with a cell of colour ``rgba`` (WCAG luminance)."""
-    rgb = np.asarray(to_rgb(rgba))
-    linear = np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4)
-    luminance = float(linear @ [0.2126, 0.7152, 0.0722])
-    return "black" if (luminance + 0.05) / 0.05 >= 1.05 / (luminance + 0.05) else "white"
-
-
-def annotate_cells(ax, x_centres, y_centres, values: np.ndarray, mesh, spec: str = ".3g") -> None:
-    """Write each cell's value (``–`` where NaN) in the colour that contrasts with the cell."""
-    for (i, j), v in np.ndenumerate(values):
-        if np.isfinite(v):
-            ax.text(x_centres[j], y_centres[i], format(v, spec), ha="center", va="center", fontsize=7,
-                    color=text_colour(mesh.cmap(mesh.norm(v))))
-        else:
-            ax.text(x_centres[j], y_centres[i], "–", ha="center", va="center", fontsize=7, color="black")
-
-
-def edges(centres) -> np.ndarray:
-    """Cell edges around sorted ``centres``: midpoints, the outer ones mirrored (one cell: ±0.5)."""
-    c = np.asarray(centres, dtype=float)
-    if c.size == 1:
-        return np.array([c[0] - 0.5, c[0] + 0.5])
-    mid = (c[1:] + c[:-1]) / 2
-    return np.concatenate([[c[0] - (mid[0] - c[0])], mid, [c[-1] + (c[-1] - mid[-1])]])
+def dodge(k: int, n: int, xs) -> float:
+    """Sideways shift of series ``k`` of ``n`` drawn over the x values ``xs``, so that series with
+    equal values stay apart (the figure's title or caption says that they are shifted)."""
+    xs = np.asarray(list(xs), dtype=float)
+    span = float(xs.max() - xs.min()) if xs.size > 1 else 1.0
+    return (k - (n - 1) / 2) * DODGE_SHARE * (span or 1.0)
 
 
 def no_data(ax, why: str) -> None:

@@ -3,11 +3,14 @@ Markdown tables and figures."""
 from __future__ import annotations
 
 import math
+import tomllib
 from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
 
+from cosim.plots import style
+from cosim.report import write_study_report
 from experiments.grid import SweepSpec, tasks
 from experiments.sweep import run_sweep
 
@@ -68,18 +71,27 @@ def vehicles_table(out: Path, row: dict) -> dict[str, dict[str, np.ndarray]]:
     return {vid: {k: v[cols["vehicle"] == vid] for k, v in cols.items()} for vid in order}
 
 
+def run_config(out: Path, row: dict) -> dict:
+    """The resolved scenario (config.toml) of one run; {} if it has none."""
+    try:
+        with open(run_folder(out, row) / "config.toml", "rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError:
+        return {}
+
+
+def run_folder(out: Path, row: dict) -> Path:
+    return Path(out) / "runs" / row["run_id"]
+
+
 def save(fig, out: Path, name: str) -> str:
     """Save ``fig`` as out/name.png and close it; returns the file name (for report links)."""
-    import matplotlib.pyplot as plt
-
-    fig.tight_layout()
-    fig.savefig(Path(out) / f"{name}.png")
-    plt.close(fig)
-    return f"{name}.png"
+    return style.save(fig, Path(out) / f"{name}.png").name
 
 
 def write_report(out: Path, title: str, sections: list[str], rows: list[dict]) -> Path:
-    """out/report.md: the title, the run count, then the sections."""
+    """out/report.md: the title, the run count, then the sections; and from it out/report.html
+    (figures embedded, its path returned) and the sweep's out/index.html."""
     failed = [r for r in rows if r["status"] != "ok"]
     head = [f"# {title}", "", f"{len(rows)} runs ({len(failed)} failed), table `runs.parquet`; "
             f"each run's folder is `runs/<run_id>/`."]
@@ -87,5 +99,5 @@ def write_report(out: Path, title: str, sections: list[str], rows: list[dict]) -
         head += ["", "Failed runs:"] + [f"- `{r['run_id']}` ({r['sweep']}): {r['error']}" for r in failed[:20]]
     path = Path(out) / "report.md"
     path.write_text("\n\n".join(["\n".join(head), *sections]) + "\n")
-    return path
+    return write_study_report(out)
 

@@ -20,12 +20,17 @@ gap; line plots with 95 % CI over seeds; the emergency stop's least gap per vari
 """
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 
+from cosim.plots.cells import heatmap
+from cosim.plots.style import MARKERS, PALETTE, dodge, styled
 from experiments.grid import SweepSpec
-from experiments.studies.common import fmt, mean_ci, md_table, ok, run_specs, save, values, write_report
+from experiments.studies.common import (fmt, mean_ci, md_table, ok, run_config, run_specs, save, values,
+                                        write_report)
 
 BURST_LENGTH = 10.0
 """Mean loss burst of the Gilbert–Elliott sweep, messages (allows mean loss up to 0.909)."""
@@ -86,87 +91,114 @@ def _grid(rows: list[dict], column: str, delays: list, losses: list) -> np.ndarr
                                      column))[0] for p in losses] for d in delays])
 
 
+@styled
 def _heatmaps(out: Path, rows: list[dict], sweep: str) -> str | None:
-    import matplotlib.pyplot as plt
-
+    """Vehicle 5's alpha_T RMSE and first brake and the least gap over delay x loss (mean over
+    seeds), on numeric axes: loss linear, delay on a square-root scale (0 to 1000 ms)."""
     sel = [r for r in rows if r["sweep"] == sweep]
     if not sel:
         return None
     delays, losses = sorted({r[DELAY] for r in sel}), sorted({r[LOSS] for r in sel})
-    shown = ("vehicles.v5.alpha_t_rmse_vs_oracle", "vehicles.v5.first_brake_s", "min_gap_m")
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.5), dpi=110)
-    for ax, column in zip(axes, shown):
-        m = _grid(sel, column, delays, losses)
-        im = ax.imshow(m, origin="lower", aspect="auto", cmap="viridis")
-        ax.set_xticks(range(len(losses)), [f"{p:g}" for p in losses])
-        ax.set_yticks(range(len(delays)), [f"{1e3 * d:g}" for d in delays])
-        for (i, j), v in np.ndenumerate(m):
-            ax.text(j, i, "–" if np.isnan(v) else f"{v:.3g}", ha="center", va="center", color="w", fontsize=8)
-        ax.set(xlabel="loss rate", ylabel="extra delay [ms]", title=METRICS[column][0])
-        fig.colorbar(im, ax=ax)
-    fig.suptitle(f"{sweep}: mean over seeds")
+    shown = (("vehicles.v5.alpha_t_rmse_vs_oracle", "viridis", ".3f"), ("vehicles.v5.first_brake_s", "cividis", ".1f"),
+             ("min_gap_m", "viridis", ".1f"))
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.8))
+    for ax, (column, cmap, spec) in zip(axes, shown):
+        mesh = heatmap(ax, losses, [1e3 * d for d in delays], _grid(sel, column, delays, losses), spec=spec,
+                       sqrt_y=True, cmap=cmap)
+        ax.set(xlabel="loss rate p", ylabel="extra delay d [ms] (square-root scale)", title=METRICS[column][0])
+        fig.colorbar(mesh, ax=ax, label=METRICS[column][0])
+    model = "constant delay, Bernoulli loss" if sweep == "fixed" else \
+        f"exponential delay, Gilbert–Elliott loss (mean burst {BURST_LENGTH:g})"
+    fig.suptitle(f"Paper scenario, {model}: mean over seeds")
     return save(fig, out, f"heatmap_{sweep}")
 
 
+@styled
 def _lines(out: Path, rows: list[dict]) -> str:
-    import matplotlib.pyplot as plt
-
+    """Vehicle 5's alpha_T RMSE, first brake and the least TTC against delay (at the least loss)
+    and against loss (at the least delay), both impairment models, mean ± 95 % CI."""
     shown = ("vehicles.v5.alpha_t_rmse_vs_oracle", "vehicles.v5.first_brake_s", "min_ttc_s")
-    fig, axes = plt.subplots(2, 3, figsize=(15, 8), dpi=110)
+    fig, axes = plt.subplots(2, 3, figsize=(15, 8))
     for sweep, style in (("fixed", "o-"), ("random", "s--")):
         sel = [r for r in rows if r["sweep"] == sweep]
-        for row_axes, along, at, key in ((axes[0], DELAY, LOSS, "delay"), (axes[1], LOSS, DELAY, "loss")):
+        for row_axes, along, at in ((axes[0], DELAY, LOSS), (axes[1], LOSS, DELAY)):
             base = min((r[at] for r in sel), default=None)
             xs = sorted({r[along] for r in sel if r[at] == base})
+            scale = 1e3 if along == DELAY else 1.0
             for ax, column in zip(row_axes, shown):
                 stats = [mean_ci(values([r for r in ok(sel) if r[along] == x and r[at] == base], column)) for x in xs]
                 if not stats:
                     continue
                 m, h = np.array(stats).T
-                scale = 1e3 if along == DELAY else 1.0
+                held = f"d = {1e3 * base:g} ms" if at == DELAY else f"p = {base:g}"
                 ax.errorbar(np.array(xs) * scale, m, yerr=np.nan_to_num(h), fmt=style, capsize=3,
-                            label=f"{sweep} ({at.split('.')[-1]} = {base:g})")
-                ax.set(xlabel="extra delay [ms]" if key == "delay" else "loss rate", ylabel=METRICS[column][0])
-                ax.grid(alpha=0.3)
+                            label=f"{sweep} ({held})")
+    for ax, column in zip(axes[0], shown):
+        ax.set(xlabel="extra delay d [ms]", ylabel=METRICS[column][0], title=f"{METRICS[column][0]} against delay")
+    for ax, column in zip(axes[1], shown):
+        ax.set(xlabel="loss rate p", ylabel=METRICS[column][0], title=f"{METRICS[column][0]} against loss")
     for ax in axes.flat:
         if ax.get_legend_handles_labels()[0]:
-            ax.legend(fontsize=7)
+            ax.legend()
+    fig.suptitle("Paper scenario: fixed (constant delay, Bernoulli loss) and random (exponential delay, "
+                 "Gilbert–Elliott loss); mean ± 95 % CI over seeds")
     return save(fig, out, "lines")
 
 
-def _emergency(out: Path, rows: list[dict]) -> tuple[str | None, list[str], str]:
-    import matplotlib.pyplot as plt
+VARIANTS = (("paper", "printed Delta E"), ("stopping", "corrected Delta E (stopping distance)"))
 
+
+@styled
+def _emergency_figure(out: Path, sel: list[dict], l0: float) -> str:
+    """Per Delta E variant (columns): the least gap (top) and the collisions (bottom) against delay,
+    one series per loss rate, shifted sideways by a few percent of the delay span so that equal
+    values stay apart."""
+    fig, axes = plt.subplots(2, 2, figsize=(13, 7.5), sharex=True, sharey="row")
+    losses = sorted({r[LOSS] for r in sel})
+    delays_ms = sorted({1e3 * r[DELAY] for r in sel})
+    for col, (variant, title) in enumerate(VARIANTS):
+        v = [r for r in ok(sel) if r["automaton.emergency"] == variant]
+        for k, p in enumerate(losses):
+            pts = sorted({r[DELAY] for r in v if r[LOSS] == p})
+            for row, column in ((0, "min_gap_m"), (1, "collisions")):
+                stats = [mean_ci(values([r for r in v if r[DELAY] == d and r[LOSS] == p], column)) for d in pts]
+                if not stats:
+                    continue
+                m, h = np.array(stats).T
+                shift = dodge(k, len(losses), delays_ms)
+                axes[row, col].errorbar(np.array(pts) * 1e3 + shift, m, yerr=np.nan_to_num(h), capsize=3,
+                                        marker=MARKERS[k % len(MARKERS)], color=PALETTE[k % len(PALETTE)],
+                                        label=f"loss p = {p:g}")
+        axes[0, col].axhline(l0, color="#C00000", ls="--", lw=1.0, label=f"L0 = {l0:g} m (x1 = s_n)")
+        axes[0, col].axhline(0.0, color="black", lw=0.8)
+        axes[0, col].set(title=f"{title}: least gap", ylabel="least gap in the platoon [m]")
+        axes[1, col].set(title=f"{title}: collisions", xlabel="extra delay d [ms]", ylabel="collisions per run")
+        axes[0, col].legend()
+    fig.suptitle("Leader emergency stop to standstill: mean ± 95 % CI over seeds (series shifted sideways)")
+    return save(fig, out, "emergency")
+
+
+def _emergency(out: Path, rows: list[dict]) -> tuple[str | None, list[str], str]:
     sel = [r for r in rows if r["sweep"] == "emergency"]
     if not sel:
         return None, [], ""
     body, lines = [], []
-    fig, ax = plt.subplots(figsize=(8, 4.5), dpi=110)
-    for variant, colour in (("paper", "C3"), ("stopping", "C2")):
+    for variant, _ in VARIANTS:
         v = [r for r in ok(sel) if r["automaton.emergency"] == variant]
         crashed = sum(1 for r in v if (r["collisions"] or 0) > 0)
         gaps = values(v, "min_gap_m")
         lines.append(f"- `automaton.emergency = \"{variant}\"`: collisions in **{crashed} of {len(v)}** runs; "
                      f"least gap {np.nanmin(gaps):.2f} m" if v else f"- {variant}: no successful runs")
         for p in sorted({r[LOSS] for r in v}):
-            pts = sorted({r[DELAY] for r in v})
-            stats = [mean_ci(values([r for r in v if r[DELAY] == d and r[LOSS] == p], "min_gap_m")) for d in pts]
-            m, h = np.array(stats).T
-            ax.errorbar(np.array(pts) * 1e3, m, yerr=np.nan_to_num(h), color=colour, capsize=3,
-                        ls="-" if p == 0 else ":", marker="o", label=f"{variant}, loss {p:g}")
-            for d in pts:
+            for d in sorted({r[DELAY] for r in v}):
                 group = [r for r in v if r[DELAY] == d and r[LOSS] == p]
                 body.append([variant, f"{1e3 * d:g}", f"{p:g}", len(group),
                              fmt(*mean_ci(values(group, "collisions")), digits=1),
                              fmt(*mean_ci(values(group, "min_gap_m")), digits=2),
                              fmt(*mean_ci(values(group, "min_ttc_s")), digits=2)])
-    ax.axhline(0.0, color="k", lw=0.8)
-    ax.set(xlabel="extra delay [ms]", ylabel="least gap in the platoon [m]",
-           title="Leader emergency stop: printed against corrected Delta E")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
     table = md_table(["emergency", "delay [ms]", "loss", "runs", "collisions", "least gap [m]", "least TTC [s]"], body)
-    return save(fig, out, "emergency"), lines, table
+    l0 = run_config(out, ok(sel)[0] if ok(sel) else sel[0]).get("automaton", {}).get("min_gap", math.nan)
+    return _emergency_figure(out, sel, l0), lines, table
 
 
 def run(out: Path, quick: bool = False, workers: int | None = None, scheduler: str | None = None,
@@ -185,7 +217,7 @@ def run(out: Path, quick: bool = False, workers: int | None = None, scheduler: s
         groups = sorted({(r[DELAY], r[LOSS]) for r in sel})
         body = [[f"{1e3 * d:g}", f"{p:g}"] + [fmt(*mean_ci(values([r for r in sel if (r[DELAY], r[LOSS]) == (d, p)], c)),
                                                   digits=METRICS[c][1]) for c in METRICS] for d, p in groups]
-        extra = (f"\n\nBudget drops: " + ", ".join(f"{1e3 * d:g} ms: {fmt(*mean_ci(values([r for r in sel if r[DELAY] == d], 'network.budget_violations')), digits=0)}"
+        extra = ("\n\nBudget drops: " + ", ".join(f"{1e3 * d:g} ms: {fmt(*mean_ci(values([r for r in sel if r[DELAY] == d], 'network.budget_violations')), digits=0)}"
                                                 for d, _ in groups)) if sweep == "budget" else ""
         sections.append(f"## {title} (paper scenario)\n\n" + md_table(
             ["delay [ms]", "loss"] + [label for label, _ in METRICS.values()], body) + extra)

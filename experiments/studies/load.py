@@ -9,8 +9,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 
+from cosim.plots.style import MARKERS, dodge, styled
 from experiments.grid import SweepSpec
 from experiments.studies.common import fmt, mean_ci, md_table, ok, run_specs, save, values, write_report
 
@@ -43,21 +45,26 @@ def _derive(rows: list[dict]) -> None:
         r["alpha_rmse_max"] = float(np.max(rmse)) if rmse else None
 
 
+@styled
 def _figure(out: Path, rows: list[dict]) -> str:
-    import matplotlib.pyplot as plt
-
+    """Busy ratio, PDR and the followers' alpha_T RMSE against the number of vehicles, one line per
+    beacon rate and payload."""
     shown = ("network.busy_ratio_mean", "network.pdr", "alpha_rmse_mean")
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.5), dpi=110)
-    for rate, size in sorted({(r[RATE], r[SIZE]) for r in rows}):
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.8))
+    series = sorted({(r[RATE], r[SIZE]) for r in rows})
+    all_ns = sorted({r[N] for r in rows})
+    for k, (rate, size) in enumerate(series):
         sel = [r for r in rows if (r[RATE], r[SIZE]) == (rate, size)]
         ns = sorted({r[N] for r in sel})
         for ax, column in zip(axes, shown):
-            ax.plot(ns, [mean_ci(values([r for r in sel if r[N] == n], column))[0] for n in ns], marker="o",
-                    label=f"{rate:g} Hz, {size} B")
+            ax.plot(np.array(ns) + dodge(k, len(series), all_ns),
+                    [mean_ci(values([r for r in sel if r[N] == n], column))[0] for n in ns],
+                    marker=MARKERS[k % len(MARKERS)], label=f"{rate:g} Hz, {size} B")
     for ax, column in zip(axes, shown):
-        ax.set(xlabel="vehicles", ylabel=COLUMNS[column][0])
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7)
+        ax.set(xlabel="vehicles n", ylabel=COLUMNS[column][0], title=f"{COLUMNS[column][0]} against n")
+    axes[0].legend()
+    fig.suptitle("Channel load of the long_road platoon: one line per beacon rate and payload (mean over seeds; "
+                 "series shifted sideways)")
     return save(fig, out, "load")
 
 

@@ -10,11 +10,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
 
+from cosim.plots.data import load_run
+from cosim.plots.run import draw_gaps, draw_phase, draw_speeds
+from cosim.plots.style import plain_log_axis, styled, vehicle_colours
 from experiments.grid import SweepSpec
 from experiments.ideal_platoon import oscillations
-from experiments.studies.common import fmt, mean_ci, md_table, ok, run_specs, save, values, vehicles_table, write_report
+from experiments.studies.common import (fmt, mean_ci, md_table, ok, run_folder, run_specs, save, values, vehicles_table,
+                                        write_report)
 
 GAMMAS = (1.0, 2.0, 4.0, 8.0, 16.0)
 QUICK_GAMMAS = (2.0, 8.0)
@@ -38,46 +43,37 @@ def _oscillations(out: Path, rows: list[dict]) -> dict[str, tuple[int, float]]:
     return found
 
 
-def _portrait_figures(out: Path, on: dict, off: dict) -> list[str]:
-    import matplotlib.pyplot as plt
-
+@styled
+def _portrait_figures(out: Path, on: Path, off: Path) -> list[str]:
+    """Gaps, speeds and phase portraits of one run with VDT and one without, side by side, drawn as
+    the run's own figures are (the same axes and quantities)."""
+    runs = (("VDT on", load_run(on)), ("VDT off", load_run(off)))
     names = []
-    for column, label, name in (("gap_m", "gap to the vehicle ahead [m]", "separations"),
-                                ("v_mps", "speed [m/s]", "speeds")):
-        fig, axes = plt.subplots(1, 2, figsize=(12, 4.5), dpi=110, sharey=True)
-        for ax, (title, run) in zip(axes, (("VDT on", on), ("VDT off", off))):
-            for vid, v in run.items():
-                if column == "gap_m" and vid == next(iter(run)):
-                    continue
-                ax.plot(v["t_s"], v[column], lw=1.1, label=vid)
-            ax.set(xlabel="t [s]", title=title)
-            ax.grid(alpha=0.3)
-        axes[0].set_ylabel(label)
-        axes[0].legend(fontsize=7)
+    for draw, name, what in ((draw_gaps, "separations", "gaps to the vehicle ahead"), (draw_speeds, "speeds", "speeds"),
+                             (draw_phase, "phase", "phase portraits (x2, x1)")):
+        fig, axes = plt.subplots(1, 2, figsize=(13, 5), sharex=True, sharey=True)
+        for ax, (title, run) in zip(axes, runs):
+            draw(ax, run, vehicle_colours(run.ids))
+            ax.set_title(title)
+        axes[0].legend()
+        axes[1].set_ylabel("")
+        fig.suptitle(f"Paper scenario, seed {runs[0][1].summary.get('seed', '–')}: {what}, VDT on and off")
         names.append(save(fig, out, name))
-    fig, axes = plt.subplots(1, 2, figsize=(12, 5), dpi=110, sharex=True, sharey=True)
-    for ax, (title, run) in zip(axes, (("VDT on", on), ("VDT off", off))):
-        for vid, v in list(run.items())[1:]:
-            ax.plot(v["rel_speed_mps"], v["gap_m"], lw=1.0, label=vid)
-        ax.set(xlabel="x2 = v_ahead − v [m/s]", title=f"Phase portraits, {title}")
-        ax.grid(alpha=0.3)
-    axes[0].set_ylabel("gap (x1 − L) [m]")
-    axes[0].legend(fontsize=7)
-    names.append(save(fig, out, "phase"))
     return names
 
 
+@styled
 def _gamma_figure(out: Path, rows: list[dict]) -> str:
-    import matplotlib.pyplot as plt
-
     gammas = sorted({r["vdt.gamma"] for r in rows})
-    fig, ax = plt.subplots(figsize=(7, 4.5), dpi=110)
+    fig, ax = plt.subplots(figsize=(7, 4.5))
     for column, label in (("vehicles.v5.first_brake_s", "first brake"), ("vehicles.v5.reaccel_s", "re-acceleration")):
         stats = [mean_ci(values([r for r in rows if r["vdt.gamma"] == g], column)) for g in gammas]
         m, h = np.array(stats).T
         ax.errorbar(gammas, m, yerr=np.nan_to_num(h), marker="o", capsize=3, label=label)
-    ax.set(xscale="log", xlabel="gamma", ylabel="vehicle 5 [s]", title="Anticipation against gamma (VDT on)")
-    ax.grid(alpha=0.3)
+    ax.set_xscale("log")
+    plain_log_axis(ax.xaxis, gammas)
+    ax.set(xlabel="gamma (log scale)", ylabel="time of vehicle 5's event [s]",
+           title="Vehicle 5's first brake and re-acceleration against gamma (VDT on; mean ± 95 % CI)")
     ax.legend()
     return save(fig, out, "gamma")
 
@@ -114,7 +110,7 @@ def run(out: Path, quick: bool = False, workers: int | None = None, scheduler: s
     figures = []
     first = {e: ok(vdt, vdt__enabled=e) for e in (True, False)}
     if first[True] and first[False]:
-        figures = _portrait_figures(out, vehicles_table(out, first[True][0]), vehicles_table(out, first[False][0]))
+        figures = _portrait_figures(out, run_folder(out, first[True][0]), run_folder(out, first[False][0]))
     gamma_rows = ok([r for r in rows if r["sweep"] == "gamma"])
     if gamma_rows:
         figures.append(_gamma_figure(out, gamma_rows))

@@ -11,8 +11,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.ticker import MaxNLocator
 
+from cosim.plots.style import MARKERS, PALETTE, dodge, styled
 from experiments.grid import SweepSpec
 from experiments.studies.common import fmt, mean_ci, md_table, ok, run_specs, save, values, write_report
 
@@ -57,28 +60,35 @@ def _radio(r: dict) -> str:
     return f"disk {r[RANGE]:g} m" if r[MODEL] == "disk" else r[MODEL]
 
 
+@styled
 def _figure(out: Path, rows: list[dict]) -> str:
     """One row of panels per radio (delivery, hops, p95 delay against spacing); colour = policy,
     line style = number of vehicles."""
-    import matplotlib.pyplot as plt
-
     shown = (f"{TAIL}.delivered_ratio", f"{TAIL}.hops_max", f"{TAIL}.delay_ms.p95")
     radios = sorted({_radio(r) for r in rows})
     sizes = sorted({r[N] for r in rows})
-    fig, axes = plt.subplots(len(radios), 3, figsize=(15, 3.2 * len(radios)), dpi=100, squeeze=False)
+    fig, axes = plt.subplots(len(radios), 3, figsize=(15, 3.4 * len(radios) + 0.6), squeeze=False)
+    series = [(p, c, n, s) for p, c in (("none", "0.5"), ("flooding", PALETTE[0]), ("distance", PALETTE[3]))
+              for n, s in zip(sizes, ("-", "--", ":", "-."))]
+    spacings = sorted({r[SPACING] for r in rows})
     for row_axes, radio in zip(axes, radios):
-        for policy, colour in (("none", "C7"), ("flooding", "C0"), ("distance", "C3")):
-            for n, style in zip(sizes, ("-", "--", ":", "-.")):
-                sel = [r for r in rows if _radio(r) == radio and r[POLICY] == policy and r[N] == n]
-                xs = sorted({r[SPACING] for r in sel})
-                for ax, column in zip(row_axes, shown):
-                    m = [mean_ci(values([r for r in sel if r[SPACING] == x], column))[0] for x in xs]
-                    ax.plot(xs, m, color=colour, ls=style, marker="o", ms=3, label=f"{policy}, n={n}")
+        for k, (policy, colour, n, style) in enumerate(series):
+            sel = [r for r in rows if _radio(r) == radio and r[POLICY] == policy and r[N] == n]
+            xs = sorted({r[SPACING] for r in sel})
+            for ax, column in zip(row_axes, shown):
+                m = [mean_ci(values([r for r in sel if r[SPACING] == x], column))[0] for x in xs]
+                ax.plot(np.array(xs) + dodge(k, len(series), spacings), m, color=colour, ls=style,
+                        marker=MARKERS[k % len(MARKERS)], ms=4, label=f"{policy}, n={n}")
         for ax, column in zip(row_axes, shown):
-            ax.set(title=f"{radio}: {COLUMNS[column][0]}", xlabel="spacing (front to front) [m]")
-            ax.grid(alpha=0.3)
-        row_axes[2].axhline(WORST_CASE_LIMIT_MS, color="k", lw=0.8, ls=":")
-    axes[0][0].legend(fontsize=7)
+            ax.set(title=f"{radio}: {COLUMNS[column][0]}", xlabel="spacing (front to front) [m]",
+                   ylabel=COLUMNS[column][0])
+        row_axes[0].set_ylim(-0.05, 1.05)
+        row_axes[1].yaxis.set_major_locator(MaxNLocator(integer=True))
+        row_axes[2].axhline(WORST_CASE_LIMIT_MS, color="black", lw=0.8, ls=":", label="80 ms (the paper's bound)")
+    axes[0][0].legend()
+    axes[0][2].legend()
+    fig.suptitle("Leader's WSMs at the last vehicle against spacing: colour = relay policy, line style = "
+                 "vehicles (mean over seeds; series shifted sideways)")
     return save(fig, out, "relay")
 
 
