@@ -51,7 +51,8 @@ def segments(t_s: np.ndarray, values: np.ndarray):
 
 def moving_mean(x: np.ndarray, window: int) -> np.ndarray:
     """Centred moving mean over ``window`` samples, ignoring NaN (NaN where the window has none)."""
-    if window <= 1 or x.size == 0:
+    window = min(window, x.size)
+    if window <= 1:
         return x.astype(float)
     finite = np.isfinite(x)
     kernel = np.ones(window)
@@ -193,7 +194,7 @@ def accelerations_figure(run: RunData, path: Path) -> Path:
     moving mean (bold) that shows what the chatter of u between modes averages to."""
     ids = shown_vehicles(run.ids)
     colours = vehicle_colours(run.ids)
-    fig, axes = plt.subplots(max(1, len(ids)), 1, figsize=(9, 1.0 + 1.35 * max(1, len(ids))), sharex=True,
+    fig, axes = plt.subplots(max(1, len(ids)), 1, figsize=(9, 1.6 + 1.35 * max(1, len(ids))), sharex=True,
                              sharey=True, squeeze=False)
     for ax, vid in zip(axes[:, 0], ids):
         t = run.vehicles[vid]["t_s"]

@@ -160,7 +160,7 @@ def test_ring_road_run_and_replot(tmp_path):
         png.unlink()
     assert main(["plot", str(tmp_path / "run")]) == 0
     assert {p.name for p in (tmp_path / "run" / "plots").glob("*.png")} == {
-        "gaps.png", "speeds.png", "accelerations.png", "alpha_t.png", "modes.png", "phase.png"}
+        "gaps.png", "speeds.png", "accelerations.png", "alpha_t.png", "modes.png", "phase.png", "network.png"}
 
 
 def test_gui_without_a_display_is_a_clear_error(tmp_path, monkeypatch, capsys):
