@@ -74,13 +74,26 @@ def num(value, digits: int = 3) -> str:
     return str(value) if isinstance(value, int) else f"{value:.{digits}f}"
 
 
-def _table(header: list[str], rows: list[list], numeric: bool = True) -> str:
-    """An HTML table; cells are pre-escaped HTML."""
-    head = "".join(f"<th>{h}</th>" for h in header)
+def _table(header: list[str] | None, rows: list[list], numeric: bool = True) -> str:
+    """An HTML table (no header row for None); cells are pre-escaped HTML, right-aligned after the
+    first column if ``numeric``."""
+    head = "" if header is None else "<thead><tr>" + "".join(f"<th>{h}</th>" for h in header) + "</tr></thead>"
     body = "".join("<tr>" + "".join(
         f'<td class="num">{c}</td>' if numeric and j else f"<td>{c}</td>" for j, c in enumerate(r)) + "</tr>"
         for r in rows)
-    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+    return f"<table>{head}<tbody>{body}</tbody></table>"
+
+
+def _key(name: str) -> str:
+    """A dotted key as code that may wrap after its dots."""
+    return "<code>" + "<wbr>.".join(_e(part) for part in name.split(".")) + "</code>"
+
+
+def _value(value) -> str:
+    """A parameter value as short as it reads (0.05, 5, true)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return f"{value:g}" if isinstance(value, float) else num(value)
 
 
 def embedded_image(path: Path, alt: str) -> str:
@@ -141,7 +154,7 @@ def _key_figures(summary: dict) -> str:
         ["simulated", f"{num(summary.get('simulated_s'), 1)} s in {summary.get('steps', '–')} steps, "
                       f"{num(summary.get('wall_time_s'), 1)} s wall time"],
     ]
-    return _table(["", ""], rows, numeric=False)
+    return _table(None, rows, numeric=False)
 
 
 def _vehicle_table(summary: dict) -> str:
@@ -170,7 +183,7 @@ def _network_table(summary: dict) -> str:
     _flat("", summary.get("network") or {}, rows)
     if not rows:
         return "<p>No network figures in summary.json.</p>"
-    return _table(["network", "value"], [[f"<code>{_e(k)}</code>", _e(num(v, 4))] for k, v in rows])
+    return _table(["network", "value"], [[_key(k), _e(num(v, 4))] for k, v in rows])
 
 
 def _provenance(summary: dict) -> str:
@@ -179,7 +192,7 @@ def _provenance(summary: dict) -> str:
         return "<p>summary.json holds no provenance.</p>"
     keys = [k for k in PROVENANCE_KEYS if k in prov] + [k for k in prov if k not in PROVENANCE_KEYS]
     value = lambda v: " ".join(map(str, v)) if isinstance(v, list) else v  # noqa: E731
-    return _table(["", ""], [[_e(k), f"<code>{_e(value(prov[k]))}</code>"] for k in keys], numeric=False)
+    return _table(None, [[_e(k), f"<code>{_e(value(prov[k]))}</code>"] for k in keys], numeric=False)
 
 
 def _warnings(sentences) -> str:
@@ -315,11 +328,10 @@ def write_sweep_index(folder: Path) -> Path:
         body.append(([_e(num(r.get("index"), 0))] if has_index else []) +
                     [f"<code>{_e(r['run_id'])}</code>", _e(r.get("sweep", "")),
                      f'<span class="status {_e(r["status"])}">{_e(r["status"])}</span>', _e(num(r.get("seed"), 0))] +
-                    [_e(num(r.get(k), 4)) for k in varied] + [_e(num(r.get(m), d)) for m, d in INDEX_METRICS.items()
-                                                              if m in metrics] +
+                    [_e(_value(r.get(k))) for k in varied] + [_e(num(r.get(m), INDEX_METRICS[m])) for m in metrics] +
                     [_e("; ".join(warns)) if warns else "", _e(r.get("error") or ""), link])
     header = (["index"] if has_index else []) + ["run_id", "sweep", "status", "seed"] + \
-        [f"<code>{_e(k)}</code>" for k in varied] + [f"<code>{_e(m)}</code>" for m in metrics] + \
+        [_key(k) for k in varied] + [_key(m) for m in metrics] + \
         ["warnings", "error", "report"]
     failed = sum(1 for r in rows if r["status"] != "ok")
     parts = [f"<h1>Runs of {_e(folder.resolve().name)}</h1>",
@@ -399,7 +411,7 @@ def _study_header(folder: Path, rows: list[dict]) -> str:
     prov = [k for k in (rows[0] if rows else {}) if k.startswith("provenance.")]
     if prov:
         parts.append(_table(["provenance", "values over the runs"],
-                            [[f"<code>{_e(k)}</code>", _e(", ".join(sorted({str(r.get(k)) for r in rows})))]
+                            [[_key(k), _e(", ".join(sorted({str(r.get(k)) for r in rows})))]
                              for k in prov], numeric=False))
     counts: dict[str, int] = {}
     for r in rows:

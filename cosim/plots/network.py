@@ -7,6 +7,8 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
 
 from cosim.plots.data import RunData
 from cosim.plots.cells import annotate_cells
@@ -18,7 +20,7 @@ MAX_ANNOTATED = 12
 
 def _missing_messages(run: RunData) -> str | None:
     """Why the panel has no message rows, or None if it has some."""
-    if run.messages is not None and run.messages["kind"].size:
+    if run.messages is not None and run.messages.num_rows:
         return None
     level = run.config.get("trace", {}).get("level")
     pdr = run.summary.get("network", {}).get("pdr")
@@ -28,23 +30,24 @@ def _missing_messages(run: RunData) -> str | None:
     return f"no messages in this run{tail}"
 
 
+def _of_kind(run: RunData, kind: str) -> pa.Table:
+    return run.messages.filter(pc.equal(run.messages["kind"], kind))
+
+
 def link_delivery(run: RunData) -> tuple[list[str], list[str], np.ndarray]:
     """(sources, receivers, ratio): ratio[i, j] = WSMs of source i delivered at receiver j / WSMs
     source i generated; NaN on the diagonal. Sources and receivers in the run's vehicle order."""
-    m = run.messages
-    kind, src, rcv = m["kind"], m["source_vehicle"], m["vehicle"]
-    gen = kind == "generated"
-    dlv = kind == "delivered"
-    order = {v: i for i, v in enumerate(dict.fromkeys([*run.ids, *src[gen].tolist(), *rcv[dlv].tolist()]))}
-    sources = sorted({s for s in src[gen].tolist() if s is not None}, key=order.__getitem__)
-    receivers = sorted({r for r in rcv[dlv].tolist() if r is not None} | set(run.ids), key=order.__getitem__)
-    generated = {s: int(np.count_nonzero(gen & (src == s))) for s in sources}
-    ratio = np.zeros((len(sources), len(receivers)))
+    generated = {r["source_vehicle"]: r["kind_count"] for r in _of_kind(run, "generated")
+                 .group_by("source_vehicle").aggregate([("kind", "count")]).to_pylist() if r["source_vehicle"]}
+    delivered = [r for r in _of_kind(run, "delivered").group_by(["source_vehicle", "vehicle"])
+                 .aggregate([("kind", "count")]).to_pylist() if r["source_vehicle"] in generated and r["vehicle"]]
+    order = {v: i for i, v in enumerate(dict.fromkeys([*run.ids, *generated, *(r["vehicle"] for r in delivered)]))}
+    sources = sorted(generated, key=order.__getitem__)
+    receivers = sorted({r["vehicle"] for r in delivered} | set(run.ids), key=order.__getitem__)
     si, ri = {s: i for i, s in enumerate(sources)}, {r: j for j, r in enumerate(receivers)}
-    for s, r in zip(src[dlv].tolist(), rcv[dlv].tolist()):
-        if s in si and r in ri:
-            ratio[si[s], ri[r]] += 1
-    ratio /= np.array([generated[s] for s in sources], dtype=float)[:, None] if sources else 1.0
+    ratio = np.zeros((len(sources), len(receivers)))
+    for r in delivered:
+        ratio[si[r["source_vehicle"]], ri[r["vehicle"]]] = r["kind_count"] / generated[r["source_vehicle"]]
     for s in sources:
         if s in ri:
             ratio[si[s], ri[s]] = np.nan
@@ -79,7 +82,7 @@ def draw_delay(ax, run: RunData) -> None:
     why = _missing_messages(run)
     d_ms = np.array([])
     if why is None:
-        delay = run.messages["delay_s"][run.messages["kind"] == "delivered"]
+        delay = _of_kind(run, "delivered")["delay_s"].cast(pa.float64()).to_numpy()
         d_ms = np.sort(delay[np.isfinite(delay)]) * 1e3
         why = None if d_ms.size else "no WSM delivered"
     ax.set_title("delivery delay (generation to delivery)")
@@ -98,32 +101,19 @@ def draw_delay(ax, run: RunData) -> None:
     ax.legend(loc="lower right")
 
 
-def _source(run: RunData, aoi: dict) -> str:
-    """The source the AoI panel follows: the first vehicle (the platoon's leader) if others hold
-    its reports, else the source with the most rows."""
-    sources = [s for s in aoi["source"].tolist() if s is not None]
-    if run.ids and run.ids[0] in sources:
-        return run.ids[0]
-    values, counts = np.unique(np.array(sources, dtype=object), return_counts=True)
-    return str(values[np.argmax(counts)])
-
-
 def draw_aoi(ax, run: RunData, colours: dict) -> None:
-    """Age of the newest report of one source (the leader) at each other vehicle, over time."""
-    aoi = run.aoi
+    """Age of the newest report of the first vehicle (the platoon's leader) at each other vehicle,
+    over time (the aoi table; null before a vehicle has any report)."""
     ax.set_title("age of information")
+    source = run.ids[0] if run.ids else None
+    aoi = run.aoi_of(source) if source else None
     if aoi is None:
         no_data(ax, "no aoi table in this run")
         return
-    if not any(s is not None for s in aoi["source"].tolist()):
-        no_data(ax, "the aoi table has no rows")
-        return
-    source = _source(run, aoi)
-    pick = aoi["source"] == source
-    receivers = [v for v in dict.fromkeys([*run.ids, *aoi["vehicle"][pick].tolist()]) if v not in (None, source)]
+    receivers = [v for v in dict.fromkeys([*run.ids, *aoi["vehicle"].tolist()]) if v not in (None, source)]
     shown = 0
     for vid in receivers:
-        rows = pick & (aoi["vehicle"] == vid)
+        rows = aoi["vehicle"] == vid
         if not rows.any():
             continue
         order = np.argsort(aoi["t_s"][rows], kind="stable")
@@ -131,7 +121,7 @@ def draw_aoi(ax, run: RunData, colours: dict) -> None:
                 label=vid if len(receivers) <= MAX_LEGEND else None)
         shown += 1
     if not shown:
-        no_data(ax, f"no vehicle holds a report of {source}")
+        no_data(ax, f"the aoi table has no rows about {source}'s reports")
         return
     ax.set(xlabel="t [s]", ylabel=f"AoI of {source}'s newest report [s]", ylim=(0, None),
            title=f"age of information of {source}'s reports at each vehicle")

@@ -120,7 +120,7 @@ def test_sweep_index_links_each_written_report_and_names_the_command_for_the_oth
     assert_self_contained(page)
     assert '<a href="runs/r1/report.html">report</a>' in page
     assert f"cosim report {sweep} --run 0" in page
-    assert "<code>network.impairment.delay_s</code>" in page and "run.duration_s" not in page  # only what varies
+    assert "network<wbr>.impairment<wbr>.delay_s" in page and "duration_s" not in page  # only what varies
     assert "no V2X delivery to v2, which has VDT on" in page and "exit status 1" in page
     assert '<a href="../../index.html">' in (sweep / "runs" / "r1" / "report.html").read_text()
 
