@@ -12,7 +12,8 @@ import pyarrow.compute as pc
 
 from cosim.plots.data import RunData
 from cosim.plots.cells import annotate_cells
-from cosim.plots.style import MAX_LEGEND, no_data, plain_log_axis, save, styled, vehicle_colours, vehicle_key
+from cosim.plots.style import (MAX_LEGEND, name_ticks, no_data, plain_log_axis, save, styled, vehicle_colours,
+                               vehicle_key)
 
 MAX_ANNOTATED = 12
 """Links matrices up to this many rows and columns get their values written in the cells."""
@@ -69,8 +70,8 @@ def draw_link_delivery(ax, run: RunData) -> None:
     ax.set_facecolor("0.9")
     if len(sources) <= MAX_ANNOTATED and len(receivers) <= MAX_ANNOTATED:
         annotate_cells(ax, x, y, ratio, mesh, spec=".2f")
-        ax.set_xticks(x, receivers)
-        ax.set_yticks(y, sources)
+    name_ticks(ax.xaxis, receivers)
+    name_ticks(ax.yaxis, sources)
     ax.set_ylim(len(sources) - 0.5, -0.5)
     ax.grid(False)
     ax.figure.colorbar(mesh, ax=ax, label="delivered / generated")

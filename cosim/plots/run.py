@@ -14,7 +14,7 @@ from matplotlib.patches import Patch
 from cosim.plots.data import RunData, load_run
 from cosim.plots.domains import MODE_COLOURS, MODE_NAMES
 from cosim.plots.network import network_figure
-from cosim.plots.style import MAX_LEGEND, no_data, save, styled, vehicle_colours, vehicle_key
+from cosim.plots.style import MAX_LEGEND, name_ticks, no_data, save, styled, vehicle_colours, vehicle_key
 
 SMOOTH_S = 1.0
 """Window of the moving mean drawn over the applied acceleration, s."""
@@ -23,6 +23,8 @@ MAX_PANELS = 8
 MAX_COLLISION_LABELS = 10
 ZOOM_M = 10.0
 """A gap within this of L0 adds a zoomed panel to the gaps figure, m."""
+MAX_MODES_HEIGHT_IN = 9.0
+"""Height of the mode timeline for many vehicles (rows get thinner), inches."""
 DEGRADED_COLOUR = "#D55E00"
 CONTROLLER_COLOURS = ["#bdbdbd", "#8c8c8c", "#d9d9d9", "#6e6e6e"]
 
@@ -73,16 +75,16 @@ def with_gap(run: RunData) -> list[str]:
     return [v for v in run.ids if run.has_values(v, "gap_m")]
 
 
-def mark_collisions(ax, run: RunData, column: str, floor: float = 0.0) -> None:
+def mark_collisions(ax, run: RunData, column: str) -> None:
     """A cross at each of summary.json's ``collision_events`` on the collider's ``column`` curve
-    (at ``floor`` where it has no value then), labelled collider → victim."""
+    (at 0 where it has no value then), labelled collider → victim."""
     events = [e for e in run.summary.get("collision_events") or [] if isinstance(e, dict)]
     for i, e in enumerate(events):
         vid, t = e.get("collider"), e.get("t_s")
         if t is None:
             continue
         y = _at(run.vehicles[vid]["t_s"], run.column(vid, column), t) if vid in run.vehicles else np.nan
-        y = floor if not np.isfinite(y) else y
+        y = y if np.isfinite(y) else 0.0
         ax.plot([t], [y], marker="X", ms=9, color="#C00000", mec="white", mew=0.8, ls="none", zorder=5,
                 label="collision" if i == 0 else None)
         if i < MAX_COLLISION_LABELS:
@@ -220,7 +222,7 @@ def modes_figure(run: RunData, path: Path) -> Path:
     """One row per vehicle: automaton rows coloured by mode q1..q6; rows without a mode (ACC,
     CACC, user controllers) by controller, with the time it ran degraded (CACC on its ACC fallback)."""
     ids = run.ids
-    fig, ax = plt.subplots(figsize=(9, 0.35 * max(1, len(ids)) + 1.9))
+    fig, ax = plt.subplots(figsize=(9, min(MAX_MODES_HEIGHT_IN, 0.35 * max(1, len(ids)) + 1.9)))
     controllers: dict[str, str] = {}
     degraded_seen = False
     for row, vid in enumerate(ids):
@@ -238,7 +240,7 @@ def modes_figure(run: RunData, path: Path) -> Path:
             ax.broken_barh(list(zip(start, width)), (row - 0.15, 0.3), color=DEGRADED_COLOUR, lw=0)
     if not ids:
         no_data(ax, "no vehicle rows")
-    ax.set_yticks(range(len(ids)), ids if len(ids) <= 40 else [""] * len(ids))
+    name_ticks(ax.yaxis, ids)
     ax.set_ylim(len(ids) - 0.5, -0.5)
     ax.grid(axis="y", visible=False)
     handles = [Patch(color=MODE_COLOURS[m - 1], label=MODE_NAMES[m - 1]) for m in range(1, 7)]

@@ -51,17 +51,17 @@ def vehicle_colours(ids: list[str]) -> dict[str, tuple]:
 
 
 def vehicle_key(fig, ax, ids: list[str], colours: dict[str, tuple], **legend) -> None:
-    """A legend for a few vehicles; for many a colour bar of their place, front to back."""
+    """The legend of ``ax`` (vehicles named in it when there are few); for many vehicles also a
+    colour bar of their place, front to back."""
     if not ids:
         return
-    if len(ids) <= MAX_LEGEND:
-        handles, labels = ax.get_legend_handles_labels()
-        if handles:
-            ax.legend(**{"ncol": 2 if len(handles) > 5 else 1, **legend})
-        return
-    mappable = plt.cm.ScalarMappable(cmap="viridis", norm=plt.Normalize(1, len(ids)))
-    bar = fig.colorbar(mappable, ax=ax, pad=0.01)
-    bar.set_label(f"vehicle place (1 = {ids[0]}, {len(ids)} = {ids[-1]})")
+    handles, _ = ax.get_legend_handles_labels()
+    if handles:
+        ax.legend(**{"ncol": 2 if len(handles) > 5 else 1, **legend})
+    if len(ids) > MAX_LEGEND:
+        mappable = plt.cm.ScalarMappable(cmap="viridis", norm=plt.Normalize(1, len(ids)))
+        bar = fig.colorbar(mappable, ax=ax, pad=0.01)
+        bar.set_label(f"vehicle place (1 = {ids[0]}, {len(ids)} = {ids[-1]})")
 
 
 def plain_log_axis(axis, ticks=None) -> None:
@@ -70,6 +70,13 @@ def plain_log_axis(axis, ticks=None) -> None:
     axis.set_major_locator(FixedLocator(list(ticks)) if ticks is not None else LogLocator(subs=(1, 2, 5)))
     axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
     axis.set_minor_formatter(NullFormatter())
+
+
+def name_ticks(axis, names: list[str], most: int = 25) -> None:
+    """Ticks at positions 0..n-1 labelled with ``names``: all of them up to ``most``, else every
+    k-th so that at most ``most`` show."""
+    step = max(1, -(-len(names) // most))
+    axis.set_ticks(range(0, len(names), step), names[::step])
 
 
 def dodge(k: int, n: int, xs) -> float:
