@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.colors import to_rgb
 
+from cosim.plots.style import signed_sqrt, signed_square, sqrt_axis
+
 
 def text_colour(rgba) -> str:
     """Black or white, whichever contrasts more with a cell of colour ``rgba`` (WCAG luminance)."""
@@ -31,29 +33,19 @@ def edges(centres) -> np.ndarray:
     return np.concatenate([[c[0] - (mid[0] - c[0])], mid, [c[-1] + (c[-1] - mid[-1])]])
 
 
-def signed_sqrt(x):
-    return np.sign(x) * np.sqrt(np.abs(x))
-
-
-def signed_square(y):
-    return np.sign(y) * np.square(y)
-
-
 def heatmap(ax, xs, ys, values: np.ndarray, spec: str = ".3g", sqrt_y: bool = False, **mesh_args):
     """``values[i, j]`` at (``xs[j]``, ``ys[i]``) as cells on numeric axes, ticks at the values;
     ``sqrt_y``: a square-root y axis (for values spread from 0 over decades, such as delays).
     Returns the mesh (for a colour bar)."""
     xs, ys = np.asarray(xs, dtype=float), np.asarray(ys, dtype=float)
-    if sqrt_y:
-        ax.set_yscale("function", functions=(signed_sqrt, signed_square))
-        y_edges = signed_square(edges(signed_sqrt(ys)))
-    else:
-        y_edges = edges(ys)
-    masked = np.ma.masked_invalid(values)
-    mesh = ax.pcolormesh(edges(xs), y_edges, masked, **mesh_args)
+    y_edges = signed_square(edges(signed_sqrt(ys))) if sqrt_y else edges(ys)
+    mesh = ax.pcolormesh(edges(xs), y_edges, np.ma.masked_invalid(values), **mesh_args)
     ax.set_facecolor("0.88")
     ax.set_xticks(xs, [f"{x:g}" for x in xs])
-    ax.set_yticks(ys, [f"{y:g}" for y in ys])
+    if sqrt_y:
+        sqrt_axis(ax, "y", ys)
+    else:
+        ax.set_yticks(ys, [f"{y:g}" for y in ys])
     ax.set_xlim(edges(xs)[0], edges(xs)[-1])
     ax.set_ylim(y_edges[0], y_edges[-1])
     ax.grid(False)

@@ -9,14 +9,15 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib import colormaps
 from matplotlib.colors import to_rgb
+from matplotlib.transforms import ScaledTranslation
 from matplotlib.ticker import FixedLocator, FuncFormatter, LogLocator, NullFormatter
 
 # Okabe & Ito's colour-blind-safe palette (black last: it is the annotation colour)
 PALETTE = ["#0072B2", "#E69F00", "#009E73", "#D55E00", "#CC79A7", "#56B4E9", "#F0E442", "#000000"]
 MARKERS = "osD^v<>p"
 """Series markers, in order (figures read in black and white too)."""
-DODGE_SHARE = 0.02
-"""Sideways shift between neighbouring series of a dodged plot, as a share of the x span."""
+DODGE_PT = 6.0
+"""Sideways shift between neighbouring series of a dodged plot, points."""
 MAX_LEGEND = 10
 """Up to this many vehicles get palette colours and a legend; more get a colour ramp and a bar."""
 DPI = 120
@@ -79,12 +80,39 @@ def name_ticks(axis, names: list[str], most: int = 25) -> None:
     axis.set_ticks(range(0, len(names), step), names[::step])
 
 
-def dodge(k: int, n: int, xs) -> float:
-    """Sideways shift of series ``k`` of ``n`` drawn over the x values ``xs``, so that series with
-    equal values stay apart (the figure's title or caption says that they are shifted)."""
-    xs = np.asarray(list(xs), dtype=float)
-    span = float(xs.max() - xs.min()) if xs.size > 1 else 1.0
-    return (k - (n - 1) / 2) * DODGE_SHARE * (span or 1.0)
+def dodged(ax, k: int, n: int, x, y, yerr=None, **style):
+    """Series ``k`` of ``n`` (``ax.errorbar`` with ``yerr``, else ``ax.plot``) drawn shifted sideways
+    by DODGE_PT per neighbour on any axis scale, so that series with equal values stay apart (the
+    figure says so); the axes' limits count the points where they are."""
+    shift = (k - (n - 1) / 2) * DODGE_PT / 72.0
+    moved = ax.transData + ScaledTranslation(shift, 0.0, ax.figure.dpi_scale_trans)
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    if yerr is None:
+        drawn = ax.plot(x, y, transform=moved, **style)
+        spread = np.zeros_like(y)
+    else:
+        drawn = ax.errorbar(x, y, yerr=yerr, transform=moved, **style)
+        spread = np.asarray(yerr, dtype=float)
+    points = np.column_stack([np.r_[x, x], np.r_[y - spread, y + spread]])
+    ax.update_datalim(points[np.isfinite(points).all(axis=1)])
+    ax.autoscale_view()
+    return drawn
+
+
+def signed_sqrt(x):
+    return np.sign(x) * np.sqrt(np.abs(x))
+
+
+def signed_square(y):
+    return np.sign(y) * np.square(y)
+
+
+def sqrt_axis(ax, which: str, ticks) -> None:
+    """A square-root scale on axis ``which`` ("x" or "y") with plain labels at ``ticks`` (for
+    values from 0 over decades, such as delays)."""
+    getattr(ax, f"set_{which}scale")("function", functions=(signed_sqrt, signed_square))
+    ticks = sorted(ticks)
+    getattr(ax, f"set_{which}ticks")(ticks, [f"{t:g}" for t in ticks])
 
 
 def no_data(ax, why: str) -> None:

@@ -20,14 +20,13 @@ gap; line plots with 95 % CI over seeds; the emergency stop's least gap per vari
 """
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
 
 from cosim.plots.cells import heatmap
-from cosim.plots.style import MARKERS, PALETTE, dodge, styled
+from cosim.plots.style import MARKERS, PALETTE, dodged, sqrt_axis, styled
 from experiments.grid import SweepSpec
 from experiments.studies.common import (fmt, mean_ci, md_table, ok, run_config, run_specs, save, values,
                                         write_report)
@@ -133,8 +132,12 @@ def _lines(out: Path, rows: list[dict]) -> str:
                 held = f"d = {1e3 * base:g} ms" if at == DELAY else f"p = {base:g}"
                 ax.errorbar(np.array(xs) * scale, m, yerr=np.nan_to_num(h), fmt=style, capsize=3,
                             label=f"{sweep} ({held})")
+    delays_ms = sorted({1e3 * r[DELAY] for r in rows if r["sweep"] in ("fixed", "random")})
     for ax, column in zip(axes[0], shown):
-        ax.set(xlabel="extra delay d [ms]", ylabel=METRICS[column][0], title=f"{METRICS[column][0]} against delay")
+        ax.set(xlabel="extra delay d [ms] (square-root scale)", ylabel=METRICS[column][0],
+               title=f"{METRICS[column][0]} against delay")
+        if delays_ms:
+            sqrt_axis(ax, "x", delays_ms)
     for ax, column in zip(axes[1], shown):
         ax.set(xlabel="loss rate p", ylabel=METRICS[column][0], title=f"{METRICS[column][0]} against loss")
     for ax in axes.flat:
@@ -149,10 +152,10 @@ VARIANTS = (("paper", "printed Delta E"), ("stopping", "corrected Delta E (stopp
 
 
 @styled
-def _emergency_figure(out: Path, sel: list[dict], l0: float) -> str:
-    """Per Delta E variant (columns): the least gap (top) and the collisions (bottom) against delay,
-    one series per loss rate, shifted sideways by a few percent of the delay span so that equal
-    values stay apart."""
+def _emergency_figure(out: Path, sel: list[dict], l0: float | None) -> str:
+    """Per Delta E variant (columns): the least gap (top, with L0 when the runs' config gives it)
+    and the collisions (bottom) against delay, one series per loss rate, shifted sideways by a few
+    percent of the delay span so that equal values stay apart."""
     fig, axes = plt.subplots(2, 2, figsize=(13, 7.5), sharex=True, sharey="row")
     losses = sorted({r[LOSS] for r in sel})
     delays_ms = sorted({1e3 * r[DELAY] for r in sel})
@@ -165,14 +168,15 @@ def _emergency_figure(out: Path, sel: list[dict], l0: float) -> str:
                 if not stats:
                     continue
                 m, h = np.array(stats).T
-                shift = dodge(k, len(losses), delays_ms)
-                axes[row, col].errorbar(np.array(pts) * 1e3 + shift, m, yerr=np.nan_to_num(h), capsize=3,
-                                        marker=MARKERS[k % len(MARKERS)], color=PALETTE[k % len(PALETTE)],
-                                        label=f"loss p = {p:g}")
-        axes[0, col].axhline(l0, color="#C00000", ls="--", lw=1.0, label=f"L0 = {l0:g} m (x1 = s_n)")
+                dodged(axes[row, col], k, len(losses), np.array(pts) * 1e3, m, yerr=np.nan_to_num(h), capsize=3,
+                       marker=MARKERS[k % len(MARKERS)], color=PALETTE[k % len(PALETTE)], label=f"loss p = {p:g}")
+        if l0 is not None:
+            axes[0, col].axhline(l0, color="#C00000", ls="--", lw=1.0, label=f"L0 = {l0:g} m (x1 = s_n)")
         axes[0, col].axhline(0.0, color="black", lw=0.8)
         axes[0, col].set(title=f"{title}: least gap", ylabel="least gap in the platoon [m]")
-        axes[1, col].set(title=f"{title}: collisions", xlabel="extra delay d [ms]", ylabel="collisions per run")
+        axes[1, col].set(title=f"{title}: collisions", xlabel="extra delay d [ms] (square-root scale)",
+                         ylabel="collisions per run")
+        sqrt_axis(axes[1, col], "x", delays_ms)
         axes[0, col].legend()
     fig.suptitle("Leader emergency stop to standstill: mean ± 95 % CI over seeds (series shifted sideways)")
     return save(fig, out, "emergency")
@@ -197,7 +201,7 @@ def _emergency(out: Path, rows: list[dict]) -> tuple[str | None, list[str], str]
                              fmt(*mean_ci(values(group, "min_gap_m")), digits=2),
                              fmt(*mean_ci(values(group, "min_ttc_s")), digits=2)])
     table = md_table(["emergency", "delay [ms]", "loss", "runs", "collisions", "least gap [m]", "least TTC [s]"], body)
-    l0 = run_config(out, ok(sel)[0] if ok(sel) else sel[0]).get("automaton", {}).get("min_gap", math.nan)
+    l0 = run_config(out, ok(sel)[0] if ok(sel) else sel[0]).get("automaton", {}).get("min_gap")
     return _emergency_figure(out, sel, l0), lines, table
 
 

@@ -12,7 +12,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from cosim.plots.style import MARKERS, dodge, styled
+from cosim.plots.style import MARKERS, dodged, styled
 from experiments.grid import SweepSpec
 from experiments.studies.common import fmt, mean_ci, md_table, ok, run_specs, save, values, write_report
 
@@ -52,14 +52,12 @@ def _figure(out: Path, rows: list[dict]) -> str:
     shown = ("network.busy_ratio_mean", "network.pdr", "alpha_rmse_mean")
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.8))
     series = sorted({(r[RATE], r[SIZE]) for r in rows})
-    all_ns = sorted({r[N] for r in rows})
     for k, (rate, size) in enumerate(series):
         sel = [r for r in rows if (r[RATE], r[SIZE]) == (rate, size)]
         ns = sorted({r[N] for r in sel})
         for ax, column in zip(axes, shown):
-            ax.plot(np.array(ns) + dodge(k, len(series), all_ns),
-                    [mean_ci(values([r for r in sel if r[N] == n], column))[0] for n in ns],
-                    marker=MARKERS[k % len(MARKERS)], label=f"{rate:g} Hz, {size} B")
+            dodged(ax, k, len(series), ns, [mean_ci(values([r for r in sel if r[N] == n], column))[0] for n in ns],
+                   marker=MARKERS[k % len(MARKERS)], label=f"{rate:g} Hz, {size} B")
     for ax, column in zip(axes, shown):
         ax.set(xlabel="vehicles n", ylabel=COLUMNS[column][0], title=f"{COLUMNS[column][0]} against n")
     axes[0].legend()

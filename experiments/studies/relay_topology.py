@@ -12,10 +12,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import matplotlib.pyplot as plt
-import numpy as np
 from matplotlib.ticker import MaxNLocator
 
-from cosim.plots.style import MARKERS, PALETTE, dodge, styled
+from cosim.plots.style import MARKERS, PALETTE, dodged, styled
 from experiments.grid import SweepSpec
 from experiments.studies.common import fmt, mean_ci, md_table, ok, run_specs, save, values, write_report
 
@@ -70,15 +69,14 @@ def _figure(out: Path, rows: list[dict]) -> str:
     fig, axes = plt.subplots(len(radios), 3, figsize=(15, 3.4 * len(radios) + 0.6), squeeze=False)
     series = [(p, c, n, s) for p, c in (("none", "0.5"), ("flooding", PALETTE[0]), ("distance", PALETTE[3]))
               for n, s in zip(sizes, ("-", "--", ":", "-."))]
-    spacings = sorted({r[SPACING] for r in rows})
     for row_axes, radio in zip(axes, radios):
         for k, (policy, colour, n, style) in enumerate(series):
             sel = [r for r in rows if _radio(r) == radio and r[POLICY] == policy and r[N] == n]
             xs = sorted({r[SPACING] for r in sel})
             for ax, column in zip(row_axes, shown):
                 m = [mean_ci(values([r for r in sel if r[SPACING] == x], column))[0] for x in xs]
-                ax.plot(np.array(xs) + dodge(k, len(series), spacings), m, color=colour, ls=style,
-                        marker=MARKERS[k % len(MARKERS)], ms=4, label=f"{policy}, n={n}")
+                dodged(ax, k, len(series), xs, m, color=colour, ls=style, marker=MARKERS[k % len(MARKERS)], ms=4,
+                       label=f"{policy}, n={n}")
         for ax, column in zip(row_axes, shown):
             ax.set(title=f"{radio}: {COLUMNS[column][0]}", xlabel="spacing (front to front) [m]",
                    ylabel=COLUMNS[column][0])
