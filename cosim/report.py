@@ -201,10 +201,10 @@ def _warnings(sentences) -> str:
     return '<ul class="warnings">' + "".join(f"<li>{_e(s)}</li>" for s in sentences) + "</ul>"
 
 
-def _sweep_of(folder: Path) -> Path | None:
-    """The sweep folder that holds run ``folder`` (``SWEEP/runs/<run_id>``), if it is one."""
-    sweep = folder.resolve().parent.parent
-    return sweep if folder.resolve().parent.name == "runs" and (sweep / "runs.parquet").is_file() else None
+def _in_sweep(folder: Path) -> bool:
+    """Whether run ``folder`` is a sweep's ``SWEEP/runs/<run_id>``."""
+    runs = folder.resolve().parent
+    return runs.name == "runs" and is_sweep(runs.parent)
 
 
 def write_run_report(folder: Path, figures: list[Path] | None = None) -> Path:
@@ -229,21 +229,20 @@ def write_run_report(folder: Path, figures: list[Path] | None = None) -> Path:
              f'{_e(summary.get("transport", "–"))}' + (f' · started {_e(summary["started_at"])}'
                                                        if summary.get("started_at") else "") + "</p>",
              f'<p><span class="status {_e(word)}">{_e(word)}</span></p>']
-    sweep = _sweep_of(folder)
-    if sweep is not None:
+    if _in_sweep(folder):
         parts.append('<p><a href="../../index.html">all runs of this sweep</a></p>')
     if error:
         parts.append(f'<p class="error">Error: {_e(error)}</p>')
-    parts += ["<h2>Key figures</h2>", _key_figures(summary),
+    parts += ["<h2>Key figures</h2>", _key_figures(summary), _vehicle_table(summary),
               "<h2>Warnings</h2>", _warnings(summary.get("warnings")),
-              "<h2>Vehicles</h2>", _vehicle_table(summary),
+              "<h2>Provenance</h2>", _provenance(summary),
               "<h2>Figures</h2>"]
     if not figures:
         parts.append(f"<p>No figures: {_e(why_none or 'none drawn')}.</p>")
     for path in figures:
         caption = CAPTIONS.get(Path(path).stem, "")
         parts.append(f"<figure>{embedded_image(path, Path(path).stem)}<figcaption>{_e(caption)}</figcaption></figure>")
-    parts += ["<h2>Network</h2>", _network_table(summary), "<h2>Provenance</h2>", _provenance(summary)]
+    parts += ["<h2>Network figures of summary.json</h2>", _network_table(summary)]
     config = folder / "config.toml"
     if config.is_file():
         parts.append(f"<details><summary>config.toml (the resolved scenario)</summary><pre>"

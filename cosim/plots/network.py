@@ -59,7 +59,8 @@ def draw_link_delivery(ax, run: RunData) -> None:
     why = _missing_messages(run)
     sources, receivers, ratio = link_delivery(run) if why is None else ([], [], None)
     if why is None and not sources:
-        why = "no WSM generated"
+        level = run.config.get("trace", {}).get("level")
+        why = "no generated rows in messages.parquet" + (f" (trace level \"{level}\")" if level else "")
     if why is not None:
         no_data(ax, why)
         ax.set_title("delivery ratio per link")
@@ -137,7 +138,8 @@ def draw_busy(ax, run: RunData, colours: dict) -> None:
         return
     labels = np.array([v if isinstance(v, str) else f"node {n:g}" for v, n in zip(ch["vehicle"], ch["node"])],
                       dtype=object)
-    names = list(dict.fromkeys([*(v for v in run.ids if v in set(labels)), *labels.tolist()]))
+    present = set(labels.tolist())
+    names = list(dict.fromkeys([*(v for v in run.ids if v in present), *labels.tolist()]))
     for name in names:
         rows = labels == name
         order = np.argsort(ch["t_s"][rows], kind="stable")

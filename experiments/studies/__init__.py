@@ -1,5 +1,6 @@
 """The studies of ``cosim study NAME``: each module has ``run(out, quick, workers, scheduler,
-quiet) -> report path`` and writes ``out/runs.parquet``, PNG figures and ``out/report.md``."""
+quiet) -> report path`` and writes ``out/runs.parquet``, PNG figures, ``out/report.md`` and from it
+the self-contained ``out/report.html`` (its path returned) and the sweep's ``out/index.html``."""
 from __future__ import annotations
 
 import importlib

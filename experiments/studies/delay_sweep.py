@@ -16,7 +16,8 @@ the controller and the sweep measures what its age does to alpha_T; under the st
 alpha_T = 1.
 
 Figures: heatmaps (delay x loss) of vehicle 5's alpha_T error, first-brake time and the least
-gap; line plots with 95 % CI over seeds; the emergency stop's least gap per variant.
+gap; line plots with 95 % CI over seeds; the emergency stop's least gap and collisions against
+delay, a panel per Delta E variant.
 """
 from __future__ import annotations
 
