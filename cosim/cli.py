@@ -9,7 +9,7 @@ from dataclasses import replace
 from importlib.metadata import entry_points
 from pathlib import Path
 
-from cosim import netexp, provenance
+from cosim import netexp, provenance, results
 from vehicles import AutomatonParams
 
 EXIT_BAD_INPUT, EXIT_FAILED, EXIT_INTERRUPTED = 2, 1, 130
@@ -57,10 +57,10 @@ def _run(args: argparse.Namespace) -> int:
 
     out = args.out or _default_out(scenario.name)
     summary = run(scenario, out, gui=args.gui, quiet=args.quiet, overwrite=args.overwrite)
-    if summary["status"] == "ok" and not args.no_plots:
-        from cosim.plots.run import plot_run
+    if not args.no_plots and results.trace_files(out, "vehicles"):  # (failed runs too: report.html says so)
+        from cosim.report import write_run_report
 
-        plot_run(out)
+        write_run_report(out)
     for warning in summary.get("warnings") or []:
         print(f"cosim: warning: {warning}", file=sys.stderr)
     if not args.quiet or summary["status"] != "ok":
@@ -72,8 +72,6 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _status(args: argparse.Namespace) -> int:
-    from cosim import results
-
     print(results.status(args.folder).line())
     return 0
 
