@@ -161,7 +161,8 @@ class Run:
         self.transport.launch()
         self.world = World(s, self.out, gui=self.gui)
         stack.callback(self.world.close)
-        self.recorder = Recorder(self.out, self.world.nodes.names, self.world.link.trace, run_cfg.step_s)
+        self.recorder = Recorder(self.out, self.world.nodes.names, self.world.link.trace, run_cfg.step_s,
+                                 self.world.link.report_fields)
         stack.callback(self._close_traces)
         stack.callback(self.transport.stop)  # (first: the agents exit while the files are closed)
         self.transport.start()
@@ -178,6 +179,9 @@ class Run:
         per_second = max(1, int(1.0 / run_cfg.step_s + 1e-9))
         traffic_every = max(1, int(scenario.traffic.record_every_s / run_cfg.step_s + 1e-9))
         record_traffic = scenario.traffic.active or scenario.road.kind == "sumo"
+        net = scenario.network
+        keep_reports_s = 2.0 + net.relay.dedup_window_s + max(net.budget.budgets_s.values()) + net.impairment.delay_s * (
+            1 if net.impairment.delay_model in ("none", "constant") else 20)
         truth = world.sim.truth()
         for k in range(self.n_steps):
             if stop.requested:
@@ -205,6 +209,8 @@ class Run:
                               "aoi": _aoi(ids, truth.t_s, handed, newest), **extra}, _handed(world, handed, t))
             self.collisions += events.collisions
             truth = after
+            if k % per_second == 0:  # (a report's rows all come within its budget or the dedup window)
+                world.link.forget_reports(t - keep_reports_s)
             progress.update(k + 1)
             if self.collisions and run_cfg.stop_on_collision:
                 self.status, self.error = "failed", f"collision at t = {self.collisions[0].t_s:g} s"

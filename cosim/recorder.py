@@ -15,6 +15,7 @@ import numpy as np
 import pyarrow as pa
 
 from cosim.parquet import PartWriter, names_at, numbers_array, optional_array, strings
+from cosim.v2x import REPORT_FIELDS
 from netmodel.trace import COLUMNS as TRACE_COLUMNS
 from netmodel.trace import Kind, Reason, Trace
 from netmodel.wsmp import MESSAGE_CLASSES
@@ -50,7 +51,7 @@ def message_schema() -> pa.Schema:
     fields = [(c, pa.string() if c in ("kind", "reason", "msg_class") else pa.int64() if c in _INT_COLUMNS
                else pa.float64()) for c in TRACE_COLUMNS]
     return pa.schema(fields + [("vehicle", pa.string()), ("source_vehicle", pa.string()),
-                               ("sender_vehicle", pa.string())])
+                               ("sender_vehicle", pa.string())] + [(f, pa.float64()) for f in REPORT_FIELDS])
 
 
 AOI_SCHEMA = pa.schema([("t_s", pa.float64()), ("vehicle", pa.string()), ("source", pa.string()),
@@ -101,8 +102,9 @@ class Recorder:
     hand-overs), aoi, traffic, channel; ``names[i]`` is the id of network node i (the list is the
     run's own: nodes that appear later are in it when their rows are written)."""
 
-    def __init__(self, out: Path, names: list[str], trace: Trace, step_s: float) -> None:
+    def __init__(self, out: Path, names: list[str], trace: Trace, step_s: float, report_fields=None) -> None:
         self.out, self.trace = Path(out), trace
+        self._report_fields = report_fields  # (source, serial arrays) -> the REPORT_FIELDS columns
         self.names = names
         self.tables = {name: _Table(PartWriter(self.out, name, schema)) for name, schema in (
             ("vehicles", VEHICLE_SCHEMA), ("aoi", AOI_SCHEMA), ("traffic", TRAFFIC_SCHEMA), ("channel", CHANNEL_SCHEMA))}
@@ -143,14 +145,19 @@ class Recorder:
         data = {c: np.concatenate([trace[c], handed[c]]) for c in TRACE_COLUMNS}
         order = np.argsort(data["time_s"], kind="stable")
         data = {c: v[order] for c, v in data.items()}
-        msg = {f.name: numbers_array(data[f.name], f.type, missing=-1)
-               for f in self.messages.schema if f.type != pa.string()}
+        msg = {c: numbers_array(data[c], self.messages.schema.field(c).type, missing=-1)
+               for c in TRACE_COLUMNS if self.messages.schema.field(c).type != pa.string()}
         msg["kind"] = names_at(_KIND_NAMES, data["kind"])
         msg["reason"] = names_at(_REASON_NAMES, np.where(data["reason"] == 0, -1, data["reason"]))
         msg["msg_class"] = names_at(_CLASS_NAMES, data["msg_class"])
         names = strings(self.names)
         for col, name in (("node", "vehicle"), ("source", "source_vehicle"), ("sender", "sender_vehicle")):
             msg[name] = names_at(names, data[col])
+        n = data["time_s"].size
+        fields = (self._report_fields(data["source"], data["serial"]) if self._report_fields is not None and n
+                  else [np.full(n, np.nan)] * len(REPORT_FIELDS))
+        for name, column in zip(REPORT_FIELDS, fields):
+            msg[name] = numbers_array(column, pa.float64())
         self.messages.write(msg)
 
     def close(self, merge: bool = True) -> None:

@@ -13,7 +13,10 @@ from netmodel.network import Network
 from netmodel.pcap import PcapWriter
 from netmodel.phy import call_at
 from netmodel.trace import Trace
-from netmodel.wsmp import PSID_BSM
+from netmodel.wsmp import PSID_BSM, SERIAL_MODULUS
+
+REPORT_FIELDS = ("a_mps2", "u_mps2", "pos_x_m", "pos_y_m", "heading_deg")
+"""The state-report fields that messages.parquet gives on the rows of a beacon."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -64,6 +67,7 @@ class V2xLink:
             self.pcap = self._stack.enter_context(PcapWriter(pcap, config, payload))
             self.net.listen(on_air=self.pcap.transmission)
         self.net.set_positions(self.net.positions_m, headings_deg)
+        self._reports: dict[int, tuple] = {}  # source * SERIAL_MODULUS + serial -> (t_gen, report fields)
 
     @property
     def n(self) -> int:
@@ -91,9 +95,26 @@ class V2xLink:
 
     def _send(self, s: Send) -> None:
         if self.net.present(s.node):  # (a node that left during the step sends nothing more)
-            self.net.send(s.node, s.size_bytes, psid=s.psid, generated_s=s.generated_s,
-                          access_category=s.access_category, message_class=s.msg_class, content=s.content,
-                          relay=s.relay)
+            wsm = self.net.send(s.node, s.size_bytes, psid=s.psid, generated_s=s.generated_s,
+                                access_category=s.access_category, message_class=s.msg_class, content=s.content,
+                                relay=s.relay)
+            r = getattr(s.content, "report", None)
+            if r is not None:
+                self._reports[s.node * SERIAL_MODULUS + wsm.serial] = (
+                    r.t_gen_s, (r.a_mps2, r.u_mps2, r.pos_x_m, r.pos_y_m, r.heading_deg))
+
+    def report_fields(self, source: np.ndarray, serial: np.ndarray) -> list[np.ndarray]:
+        """Per trace row (source node, WSM serial): the a_mps2, u_mps2, pos_x_m, pos_y_m and
+        heading_deg of the state report it carries, NaN where it carries none."""
+        empty = (np.nan,) * len(REPORT_FIELDS)
+        get = self._reports.get
+        values = [get(k, (0.0, empty))[1] for k in (np.asarray(source) * SERIAL_MODULUS + np.asarray(serial)).tolist()]
+        table = np.array(values, dtype=float).reshape(-1, len(REPORT_FIELDS))
+        return [table[:, j] for j in range(len(REPORT_FIELDS))]
+
+    def forget_reports(self, before_s: float) -> None:
+        """Drop the report fields of messages generated before ``before_s`` (no row can name them any more)."""
+        self._reports = {k: v for k, v in self._reports.items() if v[0] >= before_s}
 
     def advance(self, t_s: float, step_s: float, positions_m, headings_deg, sends: list[Send]) -> list[list[Arrival]]:
         """Move the nodes (positions for the step, m; headings, deg), generate ``sends`` at their

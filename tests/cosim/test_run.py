@@ -188,3 +188,26 @@ def test_age_of_information_is_the_age_of_the_newest_report_held(tmp_path):
     for t, a in rows:
         newest = max(th - d for th, d in handed if th <= t + 1e-9)  # generation time of the newest report held
         assert abs(a - (t - newest)) < 1e-9 and a >= 0
+
+
+def test_message_rows_of_a_beacon_carry_its_report(tmp_path):
+    summary = run(sc.load("paper", ["run.duration_s=5", "transport.kind=inproc"]), tmp_path, quiet=True)
+    assert summary["status"] == "ok"
+    v = pq.read_table(tmp_path / "vehicles.parquet").to_pydict()
+    u = {(x, round(t, 6)): c for x, t, c in zip(v["vehicle"], v["t_s"], v["u_mps2"])}
+    a = {(x, round(t, 6)): c for x, t, c in zip(v["vehicle"], v["t_s"], v["a_mps2"])}
+    m = pq.read_table(tmp_path / "messages.parquet").to_pydict()
+    checked = 0
+    for i, kind in enumerate(m["kind"]):
+        if kind in ("generated", "delivered", "handed_over"):
+            src = m["source_vehicle"][i]
+            t_gen = m["time_s"][i] - (m["delay_s"][i] or 0.0)
+            step = round(int(t_gen / 0.1 + 1e-9) * 0.1, 6)
+            assert m["u_mps2"][i] == u[(src, step)], (kind, src, step)
+            previous = round(step - 0.1, 6)  # a is the acceleration applied over the last step
+            assert m["a_mps2"][i] == (a.get((src, previous)) if step > 0 else 0.0) or step == 0
+            assert m["heading_deg"][i] == 90.0 and m["pos_y_m"][i] is not None
+            checked += 1
+        elif kind in ("tx_start", "rx_ok"):
+            assert m["u_mps2"][i] is not None  # every row about a beacon
+    assert checked > 1000
