@@ -50,7 +50,9 @@ def _run(args: argparse.Namespace) -> int:
     overrides = list(args.set or [])
     if args.transport:
         overrides.append(f"transport.kind={args.transport}")
-    scenario = sc.load(args.scenario, overrides, seed=args.seed)
+    if args.pcap:
+        overrides.append("trace.pcap=true")
+    scenario = sc.load(args.scenario, overrides, seed=args.seed, allow_changed_inputs=args.allow_changed_inputs)
     if args.external:
         scenario = sc.with_external(scenario, [v for v in args.external.split(",") if v])
     from cosim.orchestrator import run
@@ -158,6 +160,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--no-plots", action="store_true", help="skip plots/*.png (draw them later: cosim plot DIR)")
     run.add_argument("--external", metavar="V1,V2", help="vehicles whose agents someone else starts "
                      "(the run prints the endpoint and each secret file, and waits for them)")
+    run.add_argument("--pcap", action="store_true", help="write frames.pcap (every transmission, for Wireshark)")
+    run.add_argument("--allow-changed-inputs", action="store_true",
+                     help="rerun a config.toml whose input files changed since (their sha256 differ)")
     run.add_argument("--overwrite", action="store_true",
                      help="replace the results already in --out (never another kind of folder)")
     run.set_defaults(func=_run)

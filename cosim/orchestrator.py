@@ -206,7 +206,8 @@ class Run:
             events = world.advance(truth, t, world.sends(truth, replies, t), accel)
             after = world.sim.truth()
             self._pending = ({"vehicles": _rows(ids, controllers, truth, after, replies, ticks, alpha_oracle),
-                              "aoi": _aoi(ids, truth.t_s, handed, newest), **extra}, _handed(world, handed, t))
+                              "aoi": _aoi(ids, truth.t_s, handed, newest), **extra},
+                             _handed(world, handed, t) if scenario.trace.level != "summary" else {})
             self.collisions += events.collisions
             truth = after
             if k % per_second == 0:  # (a report's rows all come within its budget or the dedup window)
