@@ -106,6 +106,9 @@ class Road:
         if self.kind == "sumo":
             if (self.config_file is None) == (self.net_file is None):
                 raise InputError("road: kind 'sumo' needs exactly one of config_file and net_file")
+            for name in ("lanes", "speed_limit_mps"):
+                if getattr(self, name) is not None:
+                    raise InputError(f"road.{name}: not with kind = 'sumo' (the network's lanes and limits hold)")
         else:
             for name in ("config_file", "net_file", "route_files", "additional_files", "sumo_args"):
                 if getattr(self, name):

@@ -72,6 +72,7 @@ ON_S1 = {"route": ("s1", "bend", "s2"), "depart_pos_m": 100.0, "v_mps": 10.0}
      "'--no-such-option': No option with the name 'no-such-option' exists."),
     (lambda f: Road("straight", route_files=(f / "ok.rou.xml",)), "road.route_files: only with kind = 'sumo'"),
     (lambda f: Road("straight", lanes=7), "road.lanes: 7 is not allowed; 1 <= lanes <= 6"),
+    (lambda f: Road("sumo", net_file=f / "bent.net.xml", lanes=2), "road.lanes: not with kind = 'sumo'"),
     (lambda f: Road("highway", 1500.0), "road.length_m: 1500 is too short for a highway; it must be >= 2000 m"),
     (lambda f: Road("grid", junctions=1), "road.junctions: 1 is not allowed"),
 ])
