@@ -100,7 +100,7 @@ def build(road: Road, speed_mps: float, folder: Path) -> Layout | Path:
 
 
 def _highway(folder: Path, length: float, lanes: int, speed_mps: float) -> Layout:
-    merge, diverge = length / 3, 2 * length / 3
+    merge, diverge = round(length / 3, 2), round(2 * length / 3, 2)  # netconvert keeps lengths to 0.01 m
     xs = {"start": 0.0, "merge_begin": merge, "merge_end": merge + AUX_LANE_M,
           "diverge_begin": diverge - AUX_LANE_M, "diverge_end": diverge, "end": length}
     dx, dy = RAMP_M * math.cos(RAMP_ANGLE), RAMP_M * math.sin(RAMP_ANGLE)
