@@ -11,7 +11,7 @@ Geometry (x along the road from its start, lanes numbered from the right, 3.2 m 
 - straight: one edge ``e0`` from (0, 0) to (length_m, 0).
 - ring: edges ``e0`` .. ``e3`` of length_m / 4 on a circle of circumference length_m, centred on
   (0, 0), counter-clockwise from (r, 0).
-- highway: the carriageway runs along +x: ``main0`` [0, L/3], ``merge`` [L/3, L/3 + 250 m] with the
+- highway: the carriageway runs along +x (L/3 and 2L/3 rounded to 0.01 m): ``main0`` [0, L/3], ``merge`` [L/3, L/3 + 250 m] with the
   acceleration lane as lane 0 (it ends there), ``main1``, ``diverge`` [2L/3 - 250 m, 2L/3] with the
   deceleration lane as lane 0, ``main2`` [2L/3, L]. The single-lane ``onramp`` (300 m) joins lane 0
   of ``merge``; the ``offramp`` (300 m) leaves from lane 0 of ``diverge``. Ramps have the speed
