@@ -55,7 +55,7 @@ from cosim.sumo_traffic import Occupied, random_trips, vtype_entries, write_road
 with redirect_stdout(StringIO()):  # libsumo prints a pyarrow version warning on import
     import libsumo
 
-__all__ = ["Collision", "Events", "InputError", "Road", "Simulation", "Snapshot", "SumoSim", "Tracked",
+__all__ = ["Collision", "Events", "InputError", "Road", "Simulation", "Snapshot", "Tracked",
            "Traffic", "Truth", "VTypeShare", "VehicleStart", "VehicleType"]
 
 COLLISION_ACTIONS = ("warn", "teleport", "remove")
@@ -559,21 +559,6 @@ class _Getters:
                 setattr(self, name, getattr(libsumo._libsumo, f"vehicle_{getter}"))
             else:
                 setattr(self, name, getattr(api.vehicle, getter))
-
-
-class SumoSim(Simulation):
-    """The built-in straight road or ring with vehicles placed by x_m (today's orchestrator's call):
-    the vehicle ahead is sensed anywhere on the road (the caller applies its sensing range), and
-    ``step`` returns the collisions of the step."""
-
-    def __init__(self, run_dir: Path, road: str, length_m: float, vtype: VehicleType,
-                 vehicles: list[VehicleStart], step_s: float, seed: int = 0, gui: bool = False,
-                 collision_action: str = "warn"):
-        super().__init__(run_dir, Road(road, length_m), vtype, vehicles, step_s, seed=seed, gui=gui,
-                         collision_action=collision_action, sensing_range_m=length_m)
-
-    def step(self, accel_mps2: np.ndarray) -> list[Collision]:
-        return super().step(accel_mps2).collisions
 
 
 # -------------------------------------------------------------------- inputs

@@ -6,7 +6,7 @@ import libsumo
 import numpy as np
 import pytest
 
-from cosim.sumo import Road, Simulation, SumoSim, VehicleStart, VehicleType
+from cosim.sumo import Road, Simulation, VehicleStart, VehicleType
 
 VT = VehicleType(length_m=4.5, min_gap_m=2.0, a_max_mps2=5.0, v_max_mps=36.0)
 REFERENCE = Path(__file__).parent.parent / "data" / "sumo_straight_f90ba51.npz"
@@ -193,16 +193,6 @@ def test_one_simulation_per_process(sim):
     sim("straight", 500.0, [("v1", 100.0, 10.0)])
     with pytest.raises(RuntimeError, match="one at a time"):
         sim("straight", 500.0, [("v1", 100.0, 10.0)])
-
-
-def test_sumosim_is_the_built_in_road_case_with_collisions_from_step(tmp_path):
-    with SumoSim(tmp_path / "a", "straight", 500.0, VT, [VehicleStart("v1", 100.0, 20.0),
-                                                         VehicleStart("v2", 94.0, 25.0)], 0.1, seed=1) as s:
-        collisions = [c for _ in range(20) for c in s.step(np.zeros(2))]
-        assert [(c.collider, c.victim) for c in collisions] == [("v2", "v1")]
-    with SumoSim(tmp_path / "b", "ring", 3000.0, VT, [VehicleStart("v1", 1000.0, 20.0),
-                                                      VehicleStart("v2", 100.0, 20.0)], 0.1) as s:
-        assert s.truth().gap_m.tolist() == [3000.0 - 900.0 - 4.5, 900.0 - 4.5]  # anywhere on the road
 
 
 @pytest.mark.parametrize("kw, message", [
