@@ -62,6 +62,7 @@ class V2xLink:
         self.net = Network(self.env, config, np.asarray(positions_m, dtype=float).reshape(-1, 2), seed=seed,
                            trace=self.trace, on_deliver=self._on_deliver)
         self._inbox: list[list[Arrival]] = [[] for _ in range(self.net.n)]
+        self._listening: list[bool] = [True] * self.net.n  # nodes whose arrivals are kept (a controller's)
         self._stack = ExitStack()
         if pcap is not None:
             self.pcap = self._stack.enter_context(PcapWriter(pcap, config, payload))
@@ -73,10 +74,12 @@ class V2xLink:
     def n(self) -> int:
         return self.net.n
 
-    def add(self, position_m, heading_deg: float, tx_power_dbm: float | None = None) -> int:
-        """A node joins now; its index."""
+    def add(self, position_m, heading_deg: float, tx_power_dbm: float | None = None, listening: bool = True) -> int:
+        """A node joins now; its index. ``listening`` False: its arrivals are not kept (a node
+        without a controller: it still receives, relays and is counted in the trace)."""
         node = self.net.add_node(position_m, tx_power_dbm, heading_deg)
         self._inbox.append([])
+        self._listening.append(listening)
         return node
 
     def remove(self, node: int) -> None:
@@ -84,7 +87,8 @@ class V2xLink:
         self.net.remove_node(node)
 
     def _on_deliver(self, node: int, wsm, t_s: float) -> None:
-        self._inbox[node].append(Arrival(wsm.content, wsm.source, wsm.serial, t_s, wsm.hop_count + 1))
+        if self._listening[node]:
+            self._inbox[node].append(Arrival(wsm.content, wsm.source, wsm.serial, t_s, wsm.hop_count + 1))
 
     def _send_at(self, s: Send, t_s: float) -> None:
         """Hand ``s`` to its node's network layer at t_s (s): a bare scheduled callback, not a

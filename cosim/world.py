@@ -87,7 +87,7 @@ class World:
         self._app_serials = [0] * len(self.ids)
 
     def _add_node(self, node: int, position, heading: float, speed: float, tx_power: float | None = None) -> None:
-        if self.link.add(position, heading, tx_power) != node:
+        if self.link.add(position, heading, tx_power, listening=node in self.nodes.vehicle_of) != node:
             raise RuntimeError(f"node {node}: the network and the run disagree on node indices")
         self._pos = np.vstack([self._pos, [position]])
         self._heading = np.append(self._heading, heading)
