@@ -9,6 +9,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 
 from cosim import results
+from tests.cosim.controllers import JOIN_PSID
 from tests.cosim.test_protocol_security import same_traces, waiting_line
 
 
@@ -73,3 +74,9 @@ after_mps2 = 0.5
     welcomed = [t for t, u in follower if u == 0.5]
     assert welcomed and 0.0 < welcomed[0] < 1.0  # asked at t = 0, answered, let in within the first second
     assert all(u == 0.5 for t, u in follower if t >= welcomed[0])
+    m = pq.read_table(tmp_path / "run" / "messages.parquet").to_pydict()
+    join = [(k, c, s, x) for k, p, c, s, x in zip(m["kind"], m["psid"], m["msg_class"], m["source_vehicle"],
+                                                  m["vehicle"]) if p == JOIN_PSID]
+    assert {("delivered", "traffic_efficiency", "v2", "v1"), ("delivered", "traffic_efficiency", "v1", "v2"),
+            ("handed_over", "traffic_efficiency", "v1", "v2")} <= set(join)
+    assert not any(k == "forwarded" for k, *_ in join)  # relay = false
