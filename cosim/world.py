@@ -24,7 +24,9 @@ def road_of(s: Scenario) -> Road:
     """The adapter's road of a scenario (its paths are absolute already)."""
     r = s.road
     path = (lambda p: Path(p) if p else None)
-    return Road(r.kind, r.length_m, r.lanes, r.speed_limit_mps or None, r.junctions, r.block_m, path(r.config_file),
+    built_in = r.kind != "sumo"  # (your network has its own lanes and limits)
+    return Road(r.kind, r.length_m, r.lanes if built_in else None, (r.speed_limit_mps or None) if built_in else None,
+                r.junctions, r.block_m, path(r.config_file),
                 path(r.net_file), tuple(Path(p) for p in r.route_files), tuple(Path(p) for p in r.additional_files),
                 tuple(r.sumo_args))
 
