@@ -1,5 +1,5 @@
 """Sweep specifications: a scenario, seeds, fixed overrides and a grid of dotted scenario keys,
-expanded into one resolved, validated scenario per run, named by the hash of its config.
+expanded into one resolved, validated scenario per run, named by the hash of its identity.
 
 A spec (TOML)::
 
@@ -11,19 +11,29 @@ A spec (TOML)::
     "vdt.enabled" = [true, false]
     "network.impairment.delay_s" = {start = 0.0, stop = 0.2, step = 0.05}   # or num = 5
 
-Runs use ``transport.kind = "inproc"`` unless the spec sets it.
+Runs use ``transport.kind = "inproc"`` unless the spec sets it. Input-file keys (INPUT_FILE_KEYS)
+are made absolute: relative to the scenario file in the scenario, relative to the spec in the spec.
 """
 from __future__ import annotations
 
 import hashlib
 import itertools
 import math
+import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from cosim import scenario as sc
+from cosim.progress import Progress
 
 SPEC_KEYS = ("name", "scenario", "seeds", "set", "grid")
+MAX_RUNS = 100_000
+"""Default cap on the runs a sweep may expand to (``cosim sweep --max-runs``)."""
+INPUT_FILE_KEYS = ("road.config_file", "road.net_file", "road.route_files", "road.additional_files")
+"""Scenario keys that name input files (a path, or a list of paths)."""
+NAME_CHARS = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_.-"
+PROGRESS_AFTER_S = 2.0
+"""A grid that takes longer than this to resolve shows its progress, s."""
 
 
 class SpecError(ValueError):
@@ -45,22 +55,53 @@ class SweepSpec:
 class RunTask:
     """One run of the spec named ``sweep``: ``params`` are the spec's fixed and grid values of this
     run (dotted keys), ``config`` the resolved scenario as TOML, ``run_id`` the first 16 hex digits
-    of its SHA-256."""
+    of the SHA-256 of its identity (``identity_toml``), ``inputs`` the input files it names."""
     run_id: str
     seed: int
     params: dict
     config: str
     sweep: str = "sweep"
+    inputs: tuple[str, ...] = ()
 
 
 RANGE_KEYS = {"start", "stop", "step", "num"}
+
+
+def identity_toml(table: dict) -> str:
+    """The text that identifies a resolved scenario table: ``cosim.scenario.identity_toml`` (the
+    table without newly added keys at their defaults) where cosim has it, else its TOML."""
+    return _IDENTITY(table)
+
+
+_IDENTITY = getattr(sc, "identity_toml", sc.to_toml)  # fallback until cosim.scenario.identity_toml
+
+
+def run_id(identity: str) -> str:
+    """The run id of an identity text: the first 16 hex digits of its SHA-256."""
+    return hashlib.sha256(identity.encode()).hexdigest()[:16]
+
+
+def config_run_id(config: str) -> str:
+    """The run id of a run's recorded config (TOML text) as this code resolves it, so that a run
+    made before keys were added (at their defaults) keeps its id; ValueError if it is not a valid
+    scenario any more."""
+    try:
+        table = tomllib.loads(config)
+    except tomllib.TOMLDecodeError as err:
+        raise ValueError(f"not valid TOML: {err}") from None
+    return run_id(identity_toml(sc.from_table(table, table.get("name", "scenario")).table))
 
 
 def _number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-def _values(label: str, value) -> list:
+def _range_count(label: str, count: int, max_values: int) -> None:
+    if count > max_values:
+        raise SpecError(f"{label}: the range has {count:,} values, more than --max-runs {max_values:,}")
+
+
+def _values(label: str, value, max_values: int = MAX_RUNS) -> list:
     """A grid entry ``label``: a non-empty list, or a range table {start, stop, step|num} (stop
     inclusive; values rounded to 12 digits, integers if start, stop and step are)."""
     if isinstance(value, list):
@@ -72,26 +113,29 @@ def _values(label: str, value) -> list:
     if set(value) - RANGE_KEYS or not {"start", "stop"} <= set(value) or ("step" in value) == ("num" in value):
         raise SpecError(f"{label} = {value!r}: a range needs start, stop and one of step or num")
     start, stop = value["start"], value["stop"]
-    if not (_number(start) and _number(stop)):
-        raise SpecError(f"{label}: start and stop must be numbers, got {start!r}, {stop!r}")
+    if not (_number(start) and _number(stop) and math.isfinite(start) and math.isfinite(stop)):
+        raise SpecError(f"{label}: start and stop must be finite numbers, got {start!r}, {stop!r}")
     if "num" in value:
         num = value["num"]
         if not isinstance(num, int) or isinstance(num, bool) or num < 1:
             raise SpecError(f"{label}.num = {num!r}: must be an integer >= 1")
+        _range_count(label, num, max_values)
         out = [round(start + (stop - start) * i / (num - 1), 12) for i in range(num)] if num > 1 else [start]
         return [int(v) for v in out] if all(isinstance(v, int) for v in (start, stop)) and all(
             float(v).is_integer() for v in out) else out
     step = value["step"]
-    if not _number(step) or step <= 0 or stop < start:
-        raise SpecError(f"{label}: step = {step!r} must be > 0 with stop >= start")
+    if not _number(step) or not math.isfinite(step) or step <= 0 or stop < start:
+        raise SpecError(f"{label}: step = {step!r} must be a finite number > 0 with stop >= start")
     count = int(math.floor((stop - start) / step + 1e-9)) + 1
+    _range_count(label, count, max_values)
     ints = all(isinstance(v, int) for v in (start, stop, step))
     return [start + i * step if ints else round(start + i * step, 12) for i in range(count)]
 
 
-def _seeds(value) -> tuple[int, ...]:
+def _seeds(value, max_values: int) -> tuple[int, ...]:
     if isinstance(value, dict):
-        value = _values("seeds", {**value, "step": value.get("step", 1)} if "num" not in value else value)
+        value = _values("seeds", {**value, "step": value.get("step", 1)} if "num" not in value else value,
+                        max_values)
     ok = isinstance(value, list) and value and all(isinstance(s, int) and not isinstance(s, bool) for s in value)
     if not ok:
         raise SpecError(f"seeds = {value!r}: expected a non-empty list of integers or {{start, stop}}")
@@ -119,8 +163,24 @@ def _dotted_table(section: str, value, ranges: bool) -> dict:
     return out
 
 
-def spec_from_table(table: dict, base_dir: Path = Path(".")) -> SweepSpec:
-    """Validate a parsed spec; a scenario path is taken relative to ``base_dir``."""
+def _absolute(value, base_dir: Path):
+    """An input-file value (a path or a list of paths) with relative paths taken from ``base_dir``;
+    other values as they are (the scenario's own check names them)."""
+    if isinstance(value, str) and value:
+        return str((base_dir / value).absolute())
+    if isinstance(value, list):
+        return [_absolute(v, base_dir) for v in value]
+    return value
+
+
+def _absolute_inputs(values: dict, base_dir: Path) -> dict:
+    """``values`` ({dotted key: value}) with the input-file keys made absolute."""
+    return {k: _absolute(v, base_dir) if k in INPUT_FILE_KEYS else v for k, v in values.items()}
+
+
+def spec_from_table(table: dict, base_dir: Path = Path("."), max_runs: int = MAX_RUNS) -> SweepSpec:
+    """Validate a parsed spec; a scenario path and input files are taken relative to ``base_dir``.
+    A range longer than ``max_runs`` is an error before its values are made."""
     unknown = sorted(set(table) - set(SPEC_KEYS))
     if unknown:
         raise SpecError(f"{unknown[0]}: unknown key; allowed: {', '.join(SPEC_KEYS)}")
@@ -137,34 +197,87 @@ def spec_from_table(table: dict, base_dir: Path = Path(".")) -> SweepSpec:
     if "run.seed" in grid or "run.seed" in fixed:
         raise SpecError("run.seed: give seeds = [...] instead")
     name = table.get("name", "sweep")
-    if not isinstance(name, str):
-        raise SpecError(f"name = {name!r}: expected a string")
-    return SweepSpec(scenario, _seeds(table.get("seeds", [1])), fixed,
-                     {k: _values(f"grid.{k}", v) for k, v in grid.items()}, name)
+    if not isinstance(name, str) or not name or len(name) > 64 or set(name) - set(NAME_CHARS):
+        raise SpecError(f"name = {name!r}: expected 1 to 64 letters, digits, '_', '.' or '-'")
+    values = {k: _values(f"grid.{k}", v, max_runs) for k, v in grid.items()}
+    return SweepSpec(scenario, _seeds(table.get("seeds", [1]), max_runs), _absolute_inputs(fixed, base_dir),
+                     {k: [_absolute(x, base_dir) for x in v] if k in INPUT_FILE_KEYS else v
+                      for k, v in values.items()}, name)
 
 
-def load_spec(path: str | Path) -> SweepSpec:
+def load_spec(path: str | Path, max_runs: int = MAX_RUNS) -> SweepSpec:
     """Read and validate a spec file."""
     path = Path(path)
-    return spec_from_table(sc.read_toml(path, "sweep spec", SpecError), path.parent)
+    return spec_from_table(sc.read_toml(path, "sweep spec", SpecError), path.parent, max_runs)
 
 
-def tasks(spec: SweepSpec) -> list[RunTask]:
+def count(spec: SweepSpec) -> int:
+    """The runs ``spec`` expands to: every grid combination times every seed."""
+    return math.prod(len(v) for v in spec.grid.values()) * len(spec.seeds)
+
+
+def check_size(specs: list[SweepSpec], max_runs: int = MAX_RUNS) -> int:
+    """The runs ``specs`` expand to; SpecError if more than ``max_runs``."""
+    total = sum(count(s) for s in specs)
+    if total > max_runs:
+        sizes = " + ".join(" x ".join([*(str(len(v)) for v in s.grid.values()), f"{len(s.seeds)} seeds"])
+                           for s in specs)
+        raise SpecError(f"the sweep expands to {total:,} runs ({sizes}), more than --max-runs {max_runs:,}: "
+                        "shrink the grid or raise --max-runs")
+    return total
+
+
+def _get(table: dict, dotted: str):
+    """The value of ``section.key`` in a scenario table, None if it has none."""
+    section, key = dotted.split(".")
+    sub = table.get(section)
+    return sub.get(key) if isinstance(sub, dict) else None
+
+
+def _inputs(table: dict) -> tuple[str, ...]:
+    """The input files a resolved table names (INPUT_FILE_KEYS), in key order."""
+    found = []
+    for dotted in INPUT_FILE_KEYS:
+        value = _get(table, dotted)
+        found += [value] if isinstance(value, str) else [v for v in value or () if isinstance(v, str)]
+    return tuple(dict.fromkeys(v for v in found if v))
+
+
+def _where(point: dict) -> str:
+    return ", ".join(f"{k} = {v!r}" for k, v in point.items()) or "the fixed settings"
+
+
+def tasks(spec: SweepSpec, max_runs: int = MAX_RUNS, quiet: bool = True) -> list[RunTask]:
     """Every grid point times every seed, resolved and validated before anything runs; a point
-    that makes the scenario invalid is an error naming the point."""
+    that makes the scenario invalid is an error naming the point. SpecError without resolving
+    anything if the spec expands to more than ``max_runs``; the progress shows on a terminal
+    (unless ``quiet``) once the resolution takes more than PROGRESS_AFTER_S."""
+    total = check_size([spec], max_runs)
     base, name = sc.read_table(spec.scenario)
+    if Path(spec.scenario).suffix:  # a scenario file: its input files are relative to it
+        named = {k: v for k in INPUT_FILE_KEYS if (v := _get(base, k)) is not None}
+        base = sc.set_values(base, _absolute_inputs(named, Path(spec.scenario).parent))
     keys = list(spec.grid)
+    points = [dict(zip(keys, combo)) for combo in itertools.product(*(spec.grid[k] for k in keys))]
+
+    def resolve(point: dict, seed: int) -> dict:
+        values = {"transport.kind": "inproc", **spec.fixed, **point, "run.seed": seed}
+        try:
+            return sc.from_table(sc.set_values(base, values), name).table
+        except ValueError as err:
+            raise SpecError(f"grid point {_where(point)}: {err}") from None
+
+    for seed in spec.seeds[1:]:
+        resolve(points[0], seed)  # every seed is checked once; below a point is resolved once for all
+    progress = Progress(total, not quiet, delay_s=PROGRESS_AFTER_S)
     out = []
-    for combo in itertools.product(*(spec.grid[k] for k in keys)):
-        point = dict(zip(keys, combo))
+    for point in points:
+        table = resolve(point, spec.seeds[0])
         for seed in spec.seeds:
-            params = {**spec.fixed, **point}
-            values = {"transport.kind": "inproc", **params, "run.seed": seed}
-            try:
-                scenario = sc.from_table(sc.set_values(base, values), name)
-            except ValueError as err:
-                where = ", ".join(f"{k} = {v!r}" for k, v in point.items()) or "the fixed settings"
-                raise SpecError(f"grid point {where}: {err}") from None
-            config = sc.to_toml(scenario.table)
-            out.append(RunTask(hashlib.sha256(config.encode()).hexdigest()[:16], seed, params, config, spec.name))
+            # speed trick: the seed changes nothing in the resolution but run.seed (test_grid checks)
+            seeded = {**table, "run": {**table["run"], "seed": seed}}
+            config = sc.to_toml(seeded)
+            identity = config if _IDENTITY is sc.to_toml else identity_toml(seeded)
+            out.append(RunTask(run_id(identity), seed, {**spec.fixed, **point}, config, spec.name, _inputs(seeded)))
+        progress.update(len(out), f"resolving the grid: {len(out):,}/{total:,} runs ")
     return out

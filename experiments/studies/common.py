@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from experiments.grid import SweepSpec, tasks
+from experiments.grid import MAX_RUNS, SweepSpec, check_size, tasks
 from experiments.sweep import run_sweep
 
 T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306, 9: 2.262,
@@ -17,9 +17,10 @@ T95 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8:
 
 
 def run_specs(out: Path, specs: list[SweepSpec], workers: int | None, scheduler: str | None,
-              quiet: bool) -> list[dict]:
-    """Every run of ``specs`` (resumable) into ``out``; the rows of ``out/runs.parquet``."""
-    all_tasks = [t for s in specs for t in tasks(s)]
+              quiet: bool, max_runs: int = MAX_RUNS) -> list[dict]:
+    """Every run of ``specs`` (resumable) into ``out``; the rows of their runs in ``out/runs.parquet``."""
+    check_size(specs, max_runs)
+    all_tasks = [t for s in specs for t in tasks(s, max_runs, quiet)]
     return run_sweep(all_tasks, out, workers=workers, scheduler=scheduler, quiet=quiet)
 
 

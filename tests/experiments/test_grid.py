@@ -66,3 +66,75 @@ def test_num_ranges_are_rounded_and_integral_ranges_stay_integers():
 def test_a_bad_seed_range_is_named_seeds():
     with pytest.raises(SpecError, match=r"^seeds"):
         spec_from_table({"seeds": {"start": 3}})
+
+
+def test_each_point_is_resolved_once_for_all_seeds_and_gives_what_the_plain_rule_gives():
+    import hashlib
+
+    from cosim import scenario as sc
+
+    spec = spec_from_table({"scenario": "long_road", "seeds": [3, 1, 7], "set": {"run.duration_s": 5},
+                            "grid": {"platoon.n": [4, 6], "vdt.gamma": [2.0, 4.0]}})
+    base, name = sc.read_table("long_road")
+    for t in tasks(spec):
+        plain = sc.to_toml(sc.from_table(sc.set_values(base, {"transport.kind": "inproc", **t.params,
+                                                              "run.seed": t.seed}), name).table)
+        assert t.config == plain
+        assert t.run_id == hashlib.sha256(plain.encode()).hexdigest()[:16]
+
+
+def test_every_seed_is_checked_by_the_scenario_as_the_plain_rule_would():
+    from cosim import scenario as sc
+
+    base, _ = sc.read_table("paper")
+    for seed in (2, 3_000_000_000, -5):  # whatever range the scenario accepts
+        try:
+            sc.from_table(sc.set_values(base, {"run.seed": seed}))
+        except ValueError as err:
+            with pytest.raises(SpecError, match=r"grid point the fixed settings: .*seed"):
+                tasks(spec_from_table({"seeds": [1, seed]}))
+            assert "seed" in str(err)
+        else:
+            assert [t.seed for t in tasks(spec_from_table({"seeds": [1, seed]}))] == [1, seed]
+
+
+def test_a_grid_beyond_max_runs_is_refused_before_anything_is_resolved():
+    import time
+
+    spec = spec_from_table({"seeds": {"start": 1, "stop": 10},
+                            "grid": {"vdt.gamma": {"start": 1.0, "stop": 1000.0, "step": 1.0},
+                                     "network.impairment.delay_s": {"start": 0.0, "stop": 0.999, "step": 0.001}}})
+    t0 = time.process_time()
+    with pytest.raises(SpecError, match=r"10,000,000 runs \(1000 x 1000 x 10 seeds\), more than --max-runs 100,000"):
+        tasks(spec)
+    assert time.process_time() - t0 < 1.0  # 3 ms per point resolved would be hours
+    with pytest.raises(SpecError, match=r"grid\.vdt\.gamma: the range has 1,000,000 values, more than --max-runs 1,000"):
+        spec_from_table({"grid": {"vdt.gamma": {"start": 1, "stop": 1_000_000, "step": 1}}}, max_runs=1000)
+    with pytest.raises(SpecError, match="more than --max-runs 3"):
+        tasks(spec_from_table({"seeds": [1, 2], "grid": {"vdt.enabled": [True, False]}}), max_runs=3)
+
+
+def test_the_run_id_of_a_recorded_config_is_its_task_s_even_without_keys_at_their_defaults():
+    from experiments.grid import config_run_id
+
+    task = tasks(spec_from_table({"set": {"run.duration_s": 5}}))[0]
+    assert config_run_id(task.config) == task.run_id
+    older = task.config.replace("stop_on_collision = false\n", "").replace("reply_timeout_s = 5.0\n", "")
+    assert older != task.config and config_run_id(older) == task.run_id
+    assert config_run_id(task.config.replace("duration_s = 5.0", "duration_s = 6.0")) != task.run_id
+    with pytest.raises(ValueError, match="not valid TOML"):
+        config_run_id("[run\n")
+
+
+def test_input_files_are_made_absolute_relative_to_the_spec(tmp_path):
+    spec = spec_from_table({"set": {"road.net_file": "nets/a.net.xml", "road.route_files": ["r.rou.xml"]},
+                            "grid": {"road.additional_files": [["x.add.xml"], ["/abs/y.add.xml"]]}}, tmp_path)
+    assert spec.fixed == {"road.net_file": str(tmp_path / "nets/a.net.xml"),
+                          "road.route_files": [str(tmp_path / "r.rou.xml")]}
+    assert spec.grid["road.additional_files"] == [[str(tmp_path / "x.add.xml")], ["/abs/y.add.xml"]]
+
+
+@pytest.mark.parametrize("name", ["", "a b", "x/y", "z" * 65, 3])
+def test_a_sweep_name_is_a_short_plain_word(name):
+    with pytest.raises(SpecError, match=r"^name = "):
+        spec_from_table({"name": name})
