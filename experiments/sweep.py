@@ -1,35 +1,55 @@
 """The sweep runner: each ``RunTask`` in a fresh ``cosim run`` process (libsumo holds one
-simulation per process), on local cores or on a Dask cluster, into ``DIR/runs/<run_id>/``;
-``DIR/runs.parquet`` holds one row per task (its parameters, seed, status, error and the
-flattened summary metrics) and is rewritten after every finished run.
+simulation per process), on local cores or on a Dask cluster.
 
-A run whose folder already holds its config and an ``ok`` summary is not run again, so an
-interrupted sweep restarted with the same spec finishes only what is missing (failed and
-interrupted runs are retried). With Dask, ``DIR`` must be reachable at the same path from
-the workers (a shared file system), and the workers need this package installed.
+The sweep folder ``DIR``:
+
+- ``sweep.lock``: held by the one sweep that runs in the folder (``experiments.lock``);
+- ``runs.parquet``: one row per run and sweep, every spec's rows kept (``experiments.runs_table``);
+- ``runs/<run_id>/``: each run's results folder (``cosim run --out``);
+- ``tasks/<run_id>/``: what the sweep handed the run (``input.toml``; on Dask ``files/``, its
+  input files) and what the run said on stderr (``stderr.log``);
+- ``specs/<name>.toml``: the spec files run into the folder, by sweep name;
+- ``STOP``: asks the sweep that holds the folder to stop (``request_stop``).
+
+Rerunning a sweep resumes it: a run whose folder holds the same config (compared as identities,
+``grid.config_run_id``), an ``ok`` summary and readable traces is kept; a corrupt or crashed one is
+redone (one line names it and why); failed and interrupted ones are retried; one still running
+(on another host, or a live process here) is left alone. A run's child process gets SIGTERM once
+when the sweep process dies, however it dies (``experiments.reaper``).
 """
 from __future__ import annotations
 
-import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
+from collections import Counter, defaultdict
 from concurrent.futures import ThreadPoolExecutor, as_completed
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import pyarrow as pa
-import pyarrow.parquet as pq
 
 from cosim.progress import Progress
-from experiments.grid import RunTask
+from cosim.results import ResultsError, read_summary, read_table, status
+from experiments import reaper
+from experiments.grid import PROGRESS_AFTER_S, RunTask, config_run_id
+from experiments.inputs import materialise, read_file, run_files
+from experiments.lock import SweepLock, describe
+from experiments.runs_table import RunsTable
 
-SKIPPED_SUMMARY_KEYS = ("status", "error", "seed", "collision_events")
 INTERRUPTED_EXITS = (130, -signal.SIGINT)
 STOP_FILE = "STOP"
+RUNS_DIR, TASKS_DIR, SPECS_DIR, TABLE = "runs", "tasks", "specs", "runs.parquet"
 POLL_S = 0.5
 """How often a run's watcher looks for the STOP_FILE, s."""
 DASK_CONNECT_S = 10.0
+CHECKED_TRACES = ("vehicles", "messages")
+"""The traces a kept run must have, readable."""
+QUEUED = {"status": "queued"}
+NOT_BEGUN = {"status": "interrupted", "error": "the sweep was interrupted before this run began"}
 
 
 def usable_cores() -> int:
@@ -38,60 +58,108 @@ def usable_cores() -> int:
 
 
 def run_folder(out: Path, task: RunTask) -> Path:
-    return Path(out) / "runs" / task.run_id
+    return Path(out) / RUNS_DIR / task.run_id
 
 
-def finished(out: Path, task: RunTask) -> dict | None:
-    """The summary of a completed run of ``task`` in ``out``, or None if it must (re)run."""
-    folder = run_folder(out, task)
-    try:
-        if (folder / "input.toml").read_text() != task.config:
-            return None
-        summary = json.loads((folder / "summary.json").read_text())
-    except (FileNotFoundError, json.JSONDecodeError):
-        return None
-    return summary if summary.get("status") == "ok" else None
+def task_folder(out: Path, task: RunTask) -> Path:
+    return Path(out) / TASKS_DIR / task.run_id
 
 
 def request_stop(out: Path) -> None:
-    """Ask every run of the sweep in ``out`` to stop after its current step (and queued ones not
-    to start), wherever they run: the STOP_FILE in the sweep folder."""
+    """Ask every run of the sweep that holds ``out`` to stop after its current step (and queued
+    ones not to start), wherever they run: the STOP_FILE in the sweep folder."""
     (Path(out) / STOP_FILE).touch()
 
 
-def execute(task: RunTask, out: str) -> dict:
-    """Run ``task`` with ``cosim run`` in a child process; its summary (``failed`` with the last
-    line of the child's ``stderr.log`` if it wrote none). A STOP_FILE in ``out`` sends the child
-    SIGINT (it stops after its step and says ``interrupted``) or keeps it from starting."""
-    folder = run_folder(Path(out), task)
-    stop = Path(out) / STOP_FILE
+@dataclass(frozen=True)
+class Verdict:
+    """What a resumed sweep does with a run: ``run`` (no folder yet), ``keep`` (finished and sound;
+    ``summary``), ``redo`` (corrupt or crashed; ``why``), ``retry`` (failed or interrupted),
+    ``leave`` (still running; ``why`` and the running ``summary``)."""
+
+    action: str
+    why: str | None = None
+    summary: dict | None = None
+
+
+def _one_line(err) -> str:
+    text = " ".join(str(err).split())
+    return text if len(text) <= 160 else text[:157] + "..."
+
+
+def inspect(out: Path, task: RunTask) -> Verdict:
+    """What to do with ``task``'s folder in ``out``: a run is kept only if its summary parses and
+    says ``ok``, its config.toml resolves to the task's identity and its traces read."""
+    folder = run_folder(out, task)
+    if not folder.exists():
+        return Verdict("run")
+    try:
+        state = status(folder)
+        summary = read_summary(folder)
+    except ResultsError as err:
+        return Verdict("redo", _one_line(err))
+    if state.status == "running":
+        where = f"on {state.host}" if state.host else f"pid {summary.get('pid')} on this host"
+        return Verdict("leave", f"running ({where})", {**summary, "error": f"still running ({where})"})
+    if state.status == "crashed":
+        return Verdict("redo", "crashed (its process is gone)")
+    if state.status != "ok":
+        return Verdict("retry", state.status)
+    try:
+        same = config_run_id((folder / "config.toml").read_text()) == task.run_id
+    except (OSError, UnicodeDecodeError, ValueError) as err:
+        return Verdict("redo", f"config.toml: {_one_line(err)}")
+    if not same:
+        return Verdict("redo", "its config.toml is another config")
+    for name in CHECKED_TRACES:
+        try:
+            if read_table(folder, name) is None:
+                return Verdict("redo", f"no {name} trace")
+        except (OSError, pa.ArrowException) as err:
+            return Verdict("redo", f"{name} trace unreadable: {_one_line(err)}")
+    return Verdict("keep", summary=summary)
+
+
+def execute(task: RunTask, out: str, files: dict[str, bytes] | None = None) -> dict:
+    """Run ``task`` with ``cosim run`` in a child process into an empty ``runs/<run_id>/``; its
+    summary (``failed`` with the last line of the child's stderr if it wrote none). ``files``
+    ({path: bytes}, on Dask) are the run's input files, written under its task folder. A
+    STOP_FILE in ``out`` sends the child SIGINT (it stops after its step and says
+    ``interrupted``) or keeps it from starting."""
+    out = Path(out)
+    folder, work, stop = run_folder(out, task), task_folder(out, task), out / STOP_FILE
     if stop.exists():
-        return {"status": "interrupted", "error": "the sweep was interrupted before this run began"}
-    folder.mkdir(parents=True, exist_ok=True)
-    (folder / "input.toml").write_text(task.config)
-    (folder / "summary.json").unlink(missing_ok=True)
-    cmd = [sys.executable, "-m", "cosim.cli", "run", str(folder / "input.toml"), "--out", str(folder),
+        return dict(NOT_BEGUN)
+    work.mkdir(parents=True, exist_ok=True)
+    (work / "input.toml").write_text(materialise(task.config, files, work) if files else task.config)
+    if folder.exists():
+        shutil.rmtree(folder)  # a run done again starts in an empty results folder
+    cmd = [sys.executable, "-m", "cosim.cli", "run", str(work / "input.toml"), "--out", str(folder),
            "--quiet", "--no-plots"]
-    with open(folder / "stderr.log", "wb") as err:
+    with open(work / "stderr.log", "wb") as err:
         proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err,
                                 start_new_session=True)  # signals reach it from us only, once
+        reaper.watch(proc.pid)
         asked = False
-        while proc.poll() is None:
-            try:
-                proc.wait(timeout=POLL_S)
-            except subprocess.TimeoutExpired:
-                if not asked and stop.exists():
-                    proc.send_signal(signal.SIGINT)
-                    asked = True
+        try:
+            while proc.poll() is None:
+                try:
+                    proc.wait(timeout=POLL_S)
+                except subprocess.TimeoutExpired:
+                    if not asked and stop.exists():
+                        proc.send_signal(signal.SIGINT)
+                        asked = True
+        finally:
+            reaper.forget(proc.pid)
     interrupted = proc.returncode in INTERRUPTED_EXITS
     try:
-        summary = json.loads((folder / "summary.json").read_text())
-    except (FileNotFoundError, json.JSONDecodeError):  # stopped before the run began
+        summary = read_summary(folder)
+    except ResultsError:  # stopped before the run began
         summary = {"status": "interrupted" if interrupted else "failed"}
-    if summary.get("status") == "running":  # ended before it could finish its summary
+    if summary["status"] == "running":  # ended before it could finish its summary
         summary["status"] = "interrupted" if interrupted else "failed"
     if summary["status"] != "ok" and not summary.get("error"):
-        lines = (folder / "stderr.log").read_text(errors="replace").strip().splitlines()
+        lines = (work / "stderr.log").read_text(errors="replace").strip().splitlines()
         summary["error"] = f"exit status {proc.returncode}" + (f": {lines[-1]}" if lines else "")
     return summary
 
@@ -102,41 +170,6 @@ def _result(future) -> dict:
         return future.result()
     except Exception as err:  # noqa: BLE001 - recorded as the run's error, the sweep goes on
         return {"status": "failed", "error": f"{type(err).__name__}: {err}"}
-
-
-def _flatten(prefix: str, value, out: dict) -> None:
-    if isinstance(value, dict):
-        for k, v in value.items():
-            _flatten(f"{prefix}.{k}" if prefix else k, v, out)
-    else:
-        out[prefix] = value
-
-
-def row(task: RunTask, summary: dict) -> dict:
-    """The runs.parquet row of ``task``: run_id, sweep, status, seed, its parameters by dotted key,
-    error, then the summary's metrics flattened to dotted names (``vehicles.v5.first_brake_s``)."""
-    out = {"run_id": task.run_id, "sweep": task.sweep, "status": summary.get("status", "failed"),
-           "seed": task.seed, **task.params, "error": summary.get("error")}
-    _flatten("", {k: v for k, v in summary.items() if k not in SKIPPED_SUMMARY_KEYS}, out)
-    return out
-
-
-def _column(values: list) -> pa.Array:
-    """One typed column; lists and tables as JSON text, mixed types as text."""
-    cells = [json.dumps(v) if isinstance(v, (list, dict)) else v for v in values]
-    try:
-        return pa.array(cells)
-    except (pa.ArrowInvalid, pa.ArrowTypeError):
-        return pa.array([None if v is None else str(v) for v in cells])
-
-
-def write_table(rows: list[dict], path: Path) -> None:
-    """Write ``rows`` (union of their keys, first-seen order) as Parquet, atomically."""
-    names = list(dict.fromkeys(k for r in rows for k in r))
-    table = pa.table({k: _column([r.get(k) for r in rows]) for k in names})
-    tmp = path.with_suffix(".parquet.tmp")
-    pq.write_table(table, tmp)
-    os.replace(tmp, path)
 
 
 def _collect(futures: dict, on_done, out: Path, wait_all) -> None:
@@ -160,55 +193,132 @@ def _local_run(workers: int, pending: list[RunTask], out: Path, on_done) -> None
 
 
 def _dask_run(scheduler: str, pending: list[RunTask], out: Path, on_done) -> None:
+    """Every run as a Dask task; the input files are read here once and scattered to the cluster
+    (``experiments.inputs``), so workers need not see them."""
     try:
         from distributed import Client
         from distributed import as_completed as dask_completed
     except ImportError:
         raise ValueError(f"--scheduler {scheduler}: needs dask.distributed "
                          "(pip install 'v2x-cosim[dask]')") from None
+    config_files: dict[str, list[str]] = {}
+    needs = {t.run_id: run_files(t.inputs, config_files) for t in pending}
+    paths = list(dict.fromkeys(p for names in needs.values() for p in names))
+    contents = [read_file(p) for p in paths]
     try:
         client = Client(scheduler, timeout=DASK_CONNECT_S)
     except (OSError, TimeoutError) as err:
         raise ValueError(f"--scheduler {scheduler}: cannot connect: {err}") from None
     with client:
-        futures = {client.submit(execute, t, str(out), pure=False): t for t in pending}
+        shipped = dict(zip(paths, client.scatter(contents))) if paths else {}
+        futures = {client.submit(execute, t, str(out), {p: shipped[p] for p in needs[t.run_id]} or None,
+                                 pure=False): t for t in pending}
         _collect(futures, on_done, out, dask_completed)
 
 
-def run_sweep(all_tasks: list[RunTask], out: Path, workers: int | None = None,
-              scheduler: str | None = None, quiet: bool = False) -> list[dict]:
-    """Run what is not finished yet and write ``out/runs.parquet``; returns its rows (task order).
+class _Sweep:
+    """The runs of one sweep in a locked folder: their rows, the resume check, the runs."""
 
-    Tasks with the same run_id (grid points that resolve to one config) run once.
+    def __init__(self, all_tasks: list[RunTask], out: Path, quiet: bool, say: Callable[[str], None]) -> None:
+        self.out, self.quiet, self.say = out, quiet, say
+        self.keyed: dict[tuple[str, str], RunTask] = {}
+        for t in all_tasks:
+            self.keyed.setdefault((t.run_id, t.sweep), t)
+        self.rows_of: dict[str, list[RunTask]] = defaultdict(list)  # run_id -> its task per sweep
+        for t in self.keyed.values():
+            self.rows_of[t.run_id].append(t)
+        self.runs = {rid: tasks[0] for rid, tasks in self.rows_of.items()}  # one run per config
+        self.table = RunsTable(out / TABLE)
+        self.table.assign(list(self.runs))
+        for t in self.keyed.values():
+            if self.table.status(t) is None:
+                self.table.put(t, QUEUED)
+        self.table.write()
+        self.counts: Counter = Counter()
+
+    def record(self, run_id: str, summary: dict) -> None:
+        for t in self.rows_of[run_id]:
+            self.table.put(t, summary)
+
+    def resume(self) -> list[RunTask]:
+        """Check the runs that have a folder (in parallel), say what is kept, redone and left
+        alone; the runs still to do."""
+        there = [t for t in self.runs.values() if run_folder(self.out, t).exists()]
+        verdicts: dict[str, Verdict] = {}
+        if not there:
+            return list(self.runs.values())
+        progress = Progress(len(there), not self.quiet, delay_s=PROGRESS_AFTER_S)
+        pool = ThreadPoolExecutor(usable_cores())
+        try:
+            futures = {pool.submit(inspect, self.out, t): t for t in there}
+            for f in as_completed(futures):
+                verdicts[futures[f].run_id] = f.result()
+                progress.update(len(verdicts), f"checking the runs done before: {len(verdicts)}/{len(there)} ")
+        finally:
+            pool.shutdown(cancel_futures=True)
+        for t in there:
+            v = verdicts[t.run_id]
+            self.counts[v.action] += 1
+            if v.action in ("keep", "leave"):
+                self.record(t.run_id, v.summary)
+            if v.action in ("redo", "leave"):
+                verb = "redo" if v.action == "redo" else "left alone"
+                self.say(f"{verb} {RUNS_DIR}/{t.run_id} (index {self.table.index[t.run_id]}): {v.why}")
+        c = self.counts
+        self.say(f"resume: {c['keep']} finished runs kept, {c['redo']} redone, {c['retry']} failed or "
+                 f"interrupted runs retried" + (f", {c['leave']} left alone (still running)" if c["leave"] else ""))
+        self.table.write()
+        return [t for t in self.runs.values() if t.run_id not in verdicts
+                or verdicts[t.run_id].action in ("redo", "retry")]
+
+    def run(self, workers: int | None, scheduler: str | None) -> list[dict]:
+        try:
+            pending = self.resume()
+            total, done = len(self.runs), len(self.runs) - len(pending)
+            progress = Progress(total, not self.quiet, start=done)
+            failed = 0
+
+            def note() -> str:
+                c = self.counts
+                return f"{done}/{total} runs ({c['keep']} kept, {c['redo']} redone), {failed} failed "
+
+            def on_done(task: RunTask, summary: dict) -> None:
+                nonlocal done, failed
+                self.record(task.run_id, summary)
+                done, failed = done + 1, failed + (summary.get("status") != "ok")
+                progress.update(done, note())
+
+            progress.update(done, note())
+            with self.table.flushing():
+                if pending and scheduler:
+                    _dask_run(scheduler, pending, self.out, on_done)
+                elif pending:
+                    _local_run(workers or usable_cores(), pending, self.out, on_done)
+        finally:
+            for t in self.keyed.values():
+                if self.table.status(t) == QUEUED["status"]:
+                    self.table.put(t, NOT_BEGUN)
+            self.table.write()
+        return [self.table.rows[k] for k in self.keyed]
+
+
+def run_sweep(all_tasks: list[RunTask], out: Path, workers: int | None = None, scheduler: str | None = None,
+              quiet: bool = False, specs: dict[str, bytes] | None = None,
+              say: Callable[[str], None] = print) -> list[dict]:
+    """Run what is not finished yet into ``out`` and keep ``out/runs.parquet``; returns the rows of
+    ``all_tasks`` (task order, one per run and sweep). ``specs`` ({name: file bytes}) are saved
+    as ``out/specs/<name>.toml``; ``say`` gets the resume's lines.
+
+    Tasks with the same run_id (grid points that resolve to one config) run once. FolderLocked if
+    another sweep holds ``out``.
     """
     out = Path(out)
-    (out / "runs").mkdir(parents=True, exist_ok=True)
-    (out / STOP_FILE).unlink(missing_ok=True)
-    summaries: dict[str, dict] = {}
-    for t in all_tasks:
-        if t.run_id not in summaries and (s := finished(out, t)) is not None:
-            summaries[t.run_id] = s
-    pending = list({t.run_id: t for t in all_tasks if t.run_id not in summaries}.values())
-    total = len({t.run_id for t in all_tasks})
-    progress = Progress(total, not quiet, start=len(summaries))
-    failed = 0
-
-    def rows() -> list[dict]:
-        return [row(t, summaries[t.run_id]) for t in all_tasks if t.run_id in summaries]
-
-    def on_done(task: RunTask, summary: dict) -> None:
-        nonlocal failed
-        summaries[task.run_id] = summary
-        failed += summary.get("status") != "ok"
-        write_table(rows(), out / "runs.parquet")
-        progress.update(len(summaries), f"{len(summaries)}/{total} runs, {failed} failed ")
-
-    if summaries:
-        write_table(rows(), out / "runs.parquet")
-    progress.update(len(summaries), f"{len(summaries)}/{total} runs (resumed) ")
-    if pending:
-        if scheduler:
-            _dask_run(scheduler, pending, out, on_done)
-        else:
-            _local_run(workers or usable_cores(), pending, out, on_done)
-    return rows()
+    out.mkdir(parents=True, exist_ok=True)
+    with SweepLock(out) as lock:
+        if lock.took_over is not None:
+            say(f"took over {lock.path}: its holder ({describe(lock.took_over)}) is gone")
+        (out / STOP_FILE).unlink(missing_ok=True)
+        for name, text in (specs or {}).items():
+            (out / SPECS_DIR).mkdir(exist_ok=True)
+            (out / SPECS_DIR / f"{name}.toml").write_bytes(text)
+        return _Sweep(all_tasks, out, quiet, say).run(workers, scheduler)
