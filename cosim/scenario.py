@@ -9,14 +9,18 @@ what is allowed. Built-in scenarios live in ``cosim/scenarios/<name>.toml``.
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 import typing
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
-from cosim.host import BeaconConfig, HostConfig, HostEntry, SpeedSchedule
+from cosim import bus
+from cosim import messages as wire
+from cosim.beacons import BeaconConfig
+from cosim.host import BUILTIN_CONTROLLERS, SpeedSchedule, user_class
 from netmodel.config import NetworkConfig
-from vehicles import AutomatonParams, VdtParams, thresholds
+from vehicles import AccParams, AutomatonParams, CaccParams, OpenLoop, VdtParams, VehicleLimits, thresholds
 
 BUILTIN_DIR = Path(__file__).parent / "scenarios"
 
@@ -28,6 +32,10 @@ class ScenarioError(ValueError):
 def _check(ok: bool, key: str, value, allowed: str) -> None:
     if not ok:
         raise ScenarioError(f"{key} = {value!r}: {allowed}")
+
+
+SEED_MAX = 2**31 - 1
+"""The largest seed SUMO takes (a signed 32-bit integer)."""
 
 
 @dataclass(frozen=True)
@@ -43,6 +51,7 @@ class RunConfig:
         _check(self.duration_s > 0, "duration_s", self.duration_s, "must be > 0")
         _check(0 < self.step_s <= 1.0, "step_s", self.step_s, "must be in (0, 1] s")
         _check(self.duration_s >= self.step_s, "duration_s", self.duration_s, "must be >= step_s")
+        _check(0 <= self.seed <= SEED_MAX, "seed", self.seed, f"must be in [0, {SEED_MAX}] (SUMO's --seed)")
 
 
 @dataclass(frozen=True)
@@ -77,22 +86,73 @@ class TransportConfig:
     endpoint: str = ""
     agents_per_process: int = 0
     reply_timeout_s: float = 5.0
+    join_timeout_s: float = 60.0
 
     def __post_init__(self):
         _check(self.kind in ("zenoh", "inproc"), "kind", self.kind, "must be 'zenoh' or 'inproc'")
         _check(self.agents_per_process >= 0, "agents_per_process", self.agents_per_process,
                "must be >= 0 (0 = automatic)")
-        _check(self.reply_timeout_s > 0, "reply_timeout_s", self.reply_timeout_s, "must be > 0")
+        _check(0 < self.reply_timeout_s <= 3600, "reply_timeout_s", self.reply_timeout_s, "must be in (0, 3600] s")
+        _check(0 < self.join_timeout_s <= 86400, "join_timeout_s", self.join_timeout_s, "must be in (0, 86400] s")
+        if self.endpoint:
+            try:
+                bus.check_endpoint(self.endpoint, "endpoint")
+            except bus.BusError as err:
+                raise ScenarioError(str(err)) from None
+
+
+@dataclass(frozen=True)
+class VehicleDynamics:
+    """``[vehicle]``: the first-order lag tau between a command and the applied acceleration,
+    a' = (u - a) / tau, for every controller (s; 0: applied as commanded)."""
+
+    actuator_lag_s: float = 0.0
+
+    def __post_init__(self):
+        _check(0 <= self.actuator_lag_s <= 10, "actuator_lag_s", self.actuator_lag_s, "must be in [0, 10] s")
+
+
+@dataclass(frozen=True)
+class Controllers:
+    """``[controllers]``: the ACC's and the CACC's parameters, and the table of each user class
+    (``[controllers."package.module:Class"]``, handed to it as it is)."""
+
+    acc: AccParams = AccParams()
+    cacc: CaccParams = CaccParams()
+    user: dict = None
+
+    def table(self, name: str) -> dict:
+        return dict((self.user or {}).get(name, {}))
+
+
+def _controllers(table) -> Controllers:
+    table = {} if table is None else table
+    _check(isinstance(table, dict), "controllers", table, "must be a table")
+    user = {}
+    for name, sub in table.items():
+        if name in ("acc", "cacc"):
+            continue
+        _check(USER_CLASS.fullmatch(name) is not None, f"controllers.{name}", "...",
+               "must be acc, cacc or a user's class 'package.module:Class' (a quoted key)")
+        _check(isinstance(sub, dict), f"controllers.{name}", sub, "must be a table")
+        user[name] = sub
+    return Controllers(build(AccParams, "controllers.acc", table.get("acc")),
+                       build(CaccParams, "controllers.cacc", table.get("cacc")), user)
 
 
 @dataclass(frozen=True)
 class VehicleConfig:
-    """One vehicle at t = 0: front-bumper position (m), speed (m/s), optional speed schedule."""
+    """One vehicle at t = 0: front-bumper position (m), speed (m/s), optional speed schedule;
+    ``agent``: "builtin" (the run starts its agent) or "external" (someone else does)."""
 
     id: str
     x_m: float
     v_mps: float
     schedule: SpeedSchedule | None = None
+    agent: str = "builtin"
+    controller: str = "automaton"
+    accel_schedule: tuple | None = None
+    accel_sine: tuple | None = None
 
 
 @dataclass(frozen=True)
@@ -108,12 +168,31 @@ class Scenario:
     network: NetworkConfig
     vehicles: tuple[VehicleConfig, ...]
     table: dict  # the resolved table, as written to config.toml
+    vehicle: VehicleDynamics = VehicleDynamics()
+    controllers: Controllers = Controllers()
 
-    def host_entries(self) -> list[HostEntry]:
-        """(vehicle id, index, HostConfig) of every vehicle, front to back."""
-        return [(v.id, i, HostConfig(self.automaton, self.vdt, self.run.step_s, self.beacon,
-                                     self.run.seed, v.schedule))
-                for i, v in enumerate(self.vehicles)]
+    def vehicle_configs(self) -> list[wire.VehicleConfig]:
+        """The wire configuration of every vehicle's controller, front to back (docs/protocol.md)."""
+        return [wire.VehicleConfig(i, v.id, v.controller, self._params(v)) for i, v in enumerate(self.vehicles)]
+
+    def _params(self, v: VehicleConfig) -> dict:
+        """The parameter table of a vehicle's controller (docs/protocol.md)."""
+        limits = {"a_max_mps2": self.automaton.a_max, "v_max_mps": self.automaton.v_max}
+        if v.controller == "open_loop":
+            profile = ({"accel_schedule": [list(q) for q in v.accel_schedule]} if v.accel_schedule is not None
+                       else {"accel_sine": list(v.accel_sine)})
+            return {"limits": limits, **profile}
+        if v.controller == "automaton":
+            params = {"automaton": asdict(self.automaton), "vdt": asdict(self.vdt)}
+        elif v.controller == "acc":
+            params = {"acc": asdict(self.controllers.acc), "limits": limits}
+        elif v.controller == "cacc":
+            params = {"cacc": asdict(self.controllers.cacc), "acc": asdict(self.controllers.acc), "limits": limits}
+        else:
+            return self.controllers.table(v.controller)
+        if v.schedule is not None:
+            params["speed_schedule"] = [[t, x] for t, x in zip(v.schedule.times_s, v.schedule.speeds_mps)]
+        return params
 
 
 def _types(cls) -> dict:
@@ -176,8 +255,13 @@ def _equilibrium_gap_m(p: AutomatonParams, v_mps: float) -> float:
     return 0.5 * (t.R + t.S) - p.length
 
 
-VEHICLE_KEYS = ("id", "v_mps", "x_m", "gap_m", "equilibrium", "speed_schedule")
-PLATOON_KEYS = ("n", "x_m", "v_mps", "gap_m", "spacing_m", "equilibrium", "leader_schedule", "id_prefix")
+VEHICLE_KEYS = ("id", "v_mps", "x_m", "gap_m", "equilibrium", "speed_schedule", "accel_schedule", "accel_sine",
+                "controller", "agent")
+AGENTS = ("builtin", "external")
+PLATOON_KEYS = ("n", "x_m", "v_mps", "gap_m", "spacing_m", "equilibrium", "leader_schedule", "id_prefix",
+                "controller", "leader_controller", "leader_accel_schedule", "leader_accel_sine")
+USER_CLASS = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*:[A-Za-z_][A-Za-z0-9_]*")
+"""A user's controller class: ``package.module:Class``."""
 """``[platoon]``: n vehicles behind a leader at x_m, each follower at gap_m (bumper to bumper),
 at spacing_m (front to front) or in the middle of its equilibrium band (the default)."""
 
@@ -195,9 +279,16 @@ def _vehicles(table: dict, p: AutomatonParams) -> tuple[VehicleConfig, ...]:
                "must be an integer >= 1")
         prefix = platoon.get("id_prefix", "v")
         listed = [{"id": f"{prefix}{i + 1}", "v_mps": platoon.get("v_mps", 0.0)} for i in range(n)]
+        if "controller" in platoon:
+            for v in listed:
+                v["controller"] = platoon["controller"]
         listed[0]["x_m"] = platoon.get("x_m", 0.0)
-        if "leader_schedule" in platoon:
-            listed[0]["speed_schedule"] = platoon["leader_schedule"]
+        for key, to in (("leader_schedule", "speed_schedule"), ("leader_controller", "controller"),
+                        ("leader_accel_schedule", "accel_schedule"), ("leader_accel_sine", "accel_sine")):
+            if key in platoon:
+                listed[0][to] = platoon[key]
+        if ("leader_accel_schedule" in platoon or "leader_accel_sine" in platoon) and "leader_controller" not in platoon:
+            listed[0].pop("controller", None)  # (an excited leader drives open loop)
         placed = [k for k in ("gap_m", "spacing_m", "equilibrium") if k in platoon]
         _check(len(placed) <= 1, "platoon", placed, "give at most one of gap_m, spacing_m, equilibrium")
         for v in listed[1:]:
@@ -213,6 +304,7 @@ def _vehicles(table: dict, p: AutomatonParams) -> tuple[VehicleConfig, ...]:
     _check(isinstance(listed, list) and len(listed) >= 1, "vehicles", listed,
            "must list at least one vehicle ([[vehicles]] tables, front to back)")
     out: list[VehicleConfig] = []
+    seen: set[str] = set()
     for i, v in enumerate(listed):
         key = f"vehicles[{i}]"
         _check(isinstance(v, dict), key, v, "must be a table")
@@ -220,9 +312,9 @@ def _vehicles(table: dict, p: AutomatonParams) -> tuple[VehicleConfig, ...]:
         if unknown:
             raise ScenarioError(f"{key}.{unknown[0]}: unknown key; allowed: {', '.join(VEHICLE_KEYS)}")
         vid = v.get("id", f"v{i + 1}")
-        _check(isinstance(vid, str) and vid != "" and "/" not in vid, f"{key}.id", vid,
-               "must be a non-empty string without '/'")
-        _check(vid not in {o.id for o in out}, f"{key}.id", vid, "must be unique")
+        _check(isinstance(vid, str) and NAME_PATTERN.fullmatch(vid) is not None, f"{key}.id", vid, NAME_RULE)
+        _check(vid not in seen, f"{key}.id", vid, "must be unique")
+        seen.add(vid)
         speed = _convert(f"{key}.v_mps", v.get("v_mps", 0.0), float)
         _check(0 <= speed <= p.v_max, f"{key}.v_mps", speed, f"must be in [0, v_max = {p.v_max:g}]")
         placed = [k for k in ("x_m", "gap_m", "equilibrium") if k in v]
@@ -243,20 +335,78 @@ def _vehicles(table: dict, p: AutomatonParams) -> tuple[VehicleConfig, ...]:
                 x = ahead.x_m - p.length - _equilibrium_gap_m(p, ahead.v_mps)
             _check(x <= ahead.x_m - p.length, f"{key}.x_m", x,
                    f"must be behind the vehicle ahead (<= {ahead.x_m - p.length:g} m)")
-        out.append(VehicleConfig(vid, x, speed, _schedule(f"{key}.speed_schedule", v.get("speed_schedule"))))
+        agent = v.get("agent", "builtin")
+        _check(agent in AGENTS, f"{key}.agent", agent, f"must be one of {', '.join(AGENTS)}")
+        controller, accel_schedule, accel_sine = _controller(key, v, p, agent)
+        out.append(VehicleConfig(vid, x, speed, _schedule(f"{key}.speed_schedule", v.get("speed_schedule")), agent,
+                                 controller, accel_schedule, accel_sine))
     return tuple(out)
+
+
+def _controller(key: str, v: dict, p: AutomatonParams, agent: str) -> tuple[str, tuple | None, tuple | None]:
+    """(controller name, accel_schedule, accel_sine) of one vehicle table: ``accel_schedule`` or
+    ``accel_sine`` make it ``open_loop``; a user's class must be importable here unless an
+    external agent (in any language) hosts the vehicle."""
+    schedule, sine = v.get("accel_schedule"), v.get("accel_sine")
+    name = v.get("controller", "open_loop" if schedule is not None or sine is not None else "automaton")
+    _check(isinstance(name, str) and (name in BUILTIN_CONTROLLERS or USER_CLASS.fullmatch(name) is not None),
+           f"{key}.controller", name, f"must be one of {', '.join(BUILTIN_CONTROLLERS)} or 'package.module:Class'")
+    if name == "open_loop" or schedule is not None or sine is not None:
+        _check(name == "open_loop", f"{key}.controller", name,
+               "a vehicle with accel_schedule or accel_sine drives open loop (controller = 'open_loop')")
+        _check((schedule is None) != (sine is None), key, "accel_schedule / accel_sine",
+               "give exactly one of accel_schedule and accel_sine for an open-loop vehicle")
+        _check("speed_schedule" not in v, f"{key}.speed_schedule", v.get("speed_schedule"),
+               "an open-loop vehicle takes accel_schedule or accel_sine, not a speed schedule")
+        if schedule is not None:
+            ok = isinstance(schedule, list) and schedule and all(
+                isinstance(q, list) and len(q) == 2 and all(_is_finite(x) for x in q) for q in schedule)
+            _check(bool(ok), f"{key}.accel_schedule", schedule, "must be a list of [time_s, accel_mps2] pairs")
+            schedule = tuple((float(t), float(a)) for t, a in schedule)
+        else:
+            _check(isinstance(sine, list) and len(sine) == 2 and all(_is_finite(x) for x in sine) and sine[1] > 0,
+                   f"{key}.accel_sine", sine, "must be [amplitude_mps2, period_s] with period_s > 0")
+            sine = (float(sine[0]), float(sine[1]))
+        try:
+            OpenLoop("check", VehicleLimits(p.a_max, p.v_max), 0.1, accel_schedule=schedule, accel_sine=sine)
+        except ValueError as err:
+            raise ScenarioError(f"{key}.{err}") from None
+    elif name not in BUILTIN_CONTROLLERS and agent == "builtin":
+        try:
+            user_class(name)
+        except ValueError as err:
+            raise ScenarioError(f"{key}.{err}") from None
+    return name, schedule, sine
+
+
+def _is_finite(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
 SECTIONS = {"run": RunConfig, "road": RoadConfig, "automaton": AutomatonParams, "vdt": VdtParams,
             "beacon": BeaconConfig, "sensing": SensingConfig, "transport": TransportConfig}
-TOP_KEYS = (*SECTIONS, "network", "vehicles", "platoon", "name")
+TOP_KEYS = (*SECTIONS, "vehicle", "controllers", "network", "vehicles", "platoon", "name")
+
+
+NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
+"""Scenario names and vehicle ids: letters, digits, '.', '_' and '-', at most 64 characters,
+starting with a letter or digit (a name becomes a folder name; an id goes into file names)."""
+NAME_RULE = "must be 1-64 letters, digits, '.', '_' or '-', starting with a letter or digit"
+
+
+def safe_name(text: str) -> str:
+    """``text`` with every character outside NAME_PATTERN replaced by '_' (for file stems)."""
+    out = re.sub(r"[^A-Za-z0-9._-]", "_", text)[:64]
+    return out if out and out[0].isalnum() else f"s{out}"[:64]
 
 
 def from_table(table: dict, name: str = "scenario") -> Scenario:
-    """Validate a parsed scenario table."""
+    """Validate a parsed scenario table; ``name`` (the file's stem) is used when it gives none."""
     unknown = sorted(set(table) - set(TOP_KEYS))
     if unknown:
         raise ScenarioError(f"{unknown[0]}: unknown table; allowed: {', '.join(TOP_KEYS)}")
+    name = table.get("name", safe_name(name))
+    _check(isinstance(name, str) and NAME_PATTERN.fullmatch(name) is not None, "name", name, NAME_RULE)
     parts = {k: build(cls, k, table.get(k)) for k, cls in SECTIONS.items()}
     try:
         parts["automaton"].check_g(parts["vdt"].alpha_t_max)
@@ -267,6 +417,8 @@ def from_table(table: dict, name: str = "scenario") -> Scenario:
     except ValueError as err:
         raise ScenarioError(str(err)) from None
     vehicles = _vehicles(table, parts["automaton"])
+    dynamics = build(VehicleDynamics, "vehicle", table.get("vehicle"))
+    controllers = _controllers(table.get("controllers"))
     road = parts["road"]
     if road.kind == "straight":
         _check(vehicles[-1].x_m >= 0 and vehicles[0].x_m <= road.length_m, "road.length_m",
@@ -279,15 +431,37 @@ def from_table(table: dict, name: str = "scenario") -> Scenario:
     resolved = {k: asdict(v) for k, v in parts.items()}
     resolved["network"] = network.to_dict()
     resolved["vehicles"] = [_vehicle_table(v) for v in vehicles]
-    return Scenario(name=table.get("name", name), network=network, vehicles=vehicles,
-                    table={"name": table.get("name", name), **resolved}, **parts)
+    if dynamics != VehicleDynamics():  # (a table at its defaults is not written: run ids stay)
+        resolved["vehicle"] = asdict(dynamics)
+    if any(v.controller != "automaton" for v in vehicles) or table.get("controllers"):
+        resolved["controllers"] = {"acc": asdict(controllers.acc), "cacc": asdict(controllers.cacc), **controllers.user}
+    return Scenario(name=name, network=network, vehicles=vehicles, table={"name": name, **resolved},
+                    vehicle=dynamics, controllers=controllers, **parts)
 
 
 def _vehicle_table(v: VehicleConfig) -> dict:
     out = {"id": v.id, "x_m": v.x_m, "v_mps": v.v_mps}
     if v.schedule is not None:
         out["speed_schedule"] = [[t, s] for t, s in zip(v.schedule.times_s, v.schedule.speeds_mps)]
+    if v.agent != "builtin":
+        out["agent"] = v.agent
+    if v.controller != "automaton":
+        out["controller"] = v.controller
+    if v.accel_schedule is not None:
+        out["accel_schedule"] = [list(q) for q in v.accel_schedule]
+    if v.accel_sine is not None:
+        out["accel_sine"] = list(v.accel_sine)
     return out
+
+
+def with_external(scenario: Scenario, ids: list[str]) -> Scenario:
+    """``scenario`` with the vehicles ``ids`` driven by external agents (``cosim run --external``)."""
+    known = {v.id for v in scenario.vehicles}
+    unknown = [i for i in ids if i not in known]
+    _check(not unknown, "--external", ",".join(ids), f"names no vehicle of the scenario: {', '.join(unknown)}")
+    vehicles = tuple(replace(v, agent="external") if v.id in ids else v for v in scenario.vehicles)
+    table = {**scenario.table, "vehicles": [_vehicle_table(v) for v in vehicles]}
+    return replace(scenario, vehicles=vehicles, table=table)
 
 
 def builtin_names() -> list[str]:
@@ -366,6 +540,30 @@ def load(source: str | Path, overrides: list[str] = (), seed: int | None = None)
     table, name = read_table(source)
     table = apply_overrides(table, list(overrides) + ([f"run.seed={seed}"] if seed is not None else []))
     return from_table(table, name)
+
+
+ADDED_DEFAULTS = {("transport", "join_timeout_s"): 60.0}
+"""Keys added to the resolved table after the first trace schema, with the default that reproduces
+the behaviour from before they existed: ``identity_toml`` leaves them out at that default, so a
+sweep's run ids (hashes of the identity) do not change because keys were added."""
+PATH_KEYS = ("config_file", "net_file", "route_files", "additional_files")
+"""Keys of ``[road]`` that name input files (absolute in a resolved table, each beside ``<key>_sha256``)."""
+
+
+def identity_toml(table: dict) -> str:
+    """The TOML that identifies a resolved scenario: ``to_toml`` of ``table`` without the keys of
+    ADDED_DEFAULTS at their defaults, and with input files named by content (their sha256), not
+    by path (so the same inputs in another folder are the same run)."""
+    out = {k: dict(v) if isinstance(v, dict) else v for k, v in table.items()}
+    for (section, key), default in ADDED_DEFAULTS.items():
+        if isinstance(out.get(section), dict) and out[section].get(key) == default:
+            del out[section][key]
+    road = out.get("road")
+    if isinstance(road, dict):
+        for key in PATH_KEYS:
+            if key in road:
+                road[key] = road.pop(f"{key}_sha256", None)
+    return to_toml(out)
 
 
 def to_toml(table: dict) -> str:

@@ -72,20 +72,27 @@ def test_zenoh_and_inproc_give_identical_tables(tmp_path, name, duration):
     assert out["zenoh"][1].num_rows > 1000
 
 
-def _agents_of(folder):
-    found = subprocess.run(["pgrep", "-f", f"cosim.agent.*{folder}"], capture_output=True, text=True)
+def _agents_of(proc):
+    """The agent processes a run started."""
+    found = subprocess.run(["pgrep", "-P", str(proc.pid), "-f", "cosim.agent"], capture_output=True, text=True)
     return [int(p) for p in found.stdout.split()]
+
+
+def wait_for_part(out, proc, name="vehicles", timeout_s=120.0):
+    """Wait until the run has written a part of trace ``name`` (it has run at least a second)."""
+    deadline = time.monotonic() + timeout_s
+    while not list((out / f"{name}.parts").glob("part-*.parquet")):
+        assert proc.poll() is None, f"the run ended early: {proc.communicate()}"
+        assert time.monotonic() < deadline, f"no {name} part after {timeout_s} s"
+        time.sleep(0.05)
 
 
 def test_killing_an_agent_fails_the_run_naming_the_vehicle(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", "paper", "--quiet", "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 60
-    while time.time() < deadline and (len(_agents_of(out)) < 5 or not (out / "sumo").exists()):
-        time.sleep(0.2)
-    time.sleep(1.0)  # let it run a few steps
-    pids = _agents_of(out)
+    wait_for_part(out, proc)
+    pids = _agents_of(proc)
     assert len(pids) == 5, "agents did not start"
     assert proc.poll() is None, f"the run ended before the kill: {proc.communicate()}"
     argv = (Path("/proc") / str(pids[2]) / "cmdline").read_bytes().split(b"\0")
@@ -100,17 +107,14 @@ def test_killing_an_agent_fails_the_run_naming_the_vehicle(tmp_path):
     assert summary["status"] == "failed" and "lost the controller of vehicle" in summary["error"]
     assert f"v{int(agent[1:]) + 1}" in summary["error"] and "run failed" in err, (agent, summary["error"])
     assert pq.read_table(out / "vehicles.parquet").num_rows > 0  # what was produced is kept
-    assert not _agents_of(out), "agents left behind"
+    assert not any(os.path.exists(f"/proc/{p}") for p in pids), "agents left behind"
 
 
 def test_ctrl_c_interrupts_and_says_so(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", "paper", "--quiet", "--transport",
                              "inproc", "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    deadline = time.time() + 60
-    while time.time() < deadline and not (out / "vehicles.parquet").exists():
-        time.sleep(0.1)
-    time.sleep(1.0)
+    wait_for_part(out, proc)
     proc.send_signal(signal.SIGINT)
     proc.communicate(timeout=60)
     assert proc.returncode == 130
@@ -169,3 +173,18 @@ def test_gui_without_a_display_is_a_clear_error(tmp_path, monkeypatch, capsys):
     monkeypatch.delenv("DISPLAY", raising=False)
     assert main(["run", "paper", "--gui", "--quiet", "--out", str(tmp_path / "g")]) == 2
     assert "--gui" in capsys.readouterr().err
+
+
+def test_age_of_information_is_the_age_of_the_newest_report_held(tmp_path):
+    summary = run(sc.load("paper", ["run.duration_s=5", "transport.kind=inproc"]), tmp_path, quiet=True)
+    assert summary["status"] == "ok"
+    aoi = pq.read_table(tmp_path / "aoi.parquet").to_pydict()
+    m = pq.read_table(tmp_path / "messages.parquet").to_pydict()
+    handed = [(t, d) for k, t, d, v, s in zip(m["kind"], m["time_s"], m["delay_s"], m["vehicle"], m["source_vehicle"])
+              if k == "handed_over" and v == "v5" and s == "v1"]
+    assert handed, "v5 heard nothing of v1"
+    rows = [(t, a) for t, v, s, a in zip(aoi["t_s"], aoi["vehicle"], aoi["source"], aoi["aoi_s"]) if v == "v5" and s == "v1"]
+    assert len(rows) == len({round(t, 6) for t, _ in rows}) > 30  # one row per step once heard
+    for t, a in rows:
+        newest = max(th - d for th, d in handed if th <= t + 1e-9)  # generation time of the newest report held
+        assert abs(a - (t - newest)) < 1e-9 and a >= 0
