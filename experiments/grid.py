@@ -55,7 +55,8 @@ class SweepSpec:
 class RunTask:
     """One run of the spec named ``sweep``: ``params`` are the spec's fixed and grid values of this
     run (dotted keys), ``config`` the resolved scenario as TOML, ``run_id`` the first 16 hex digits
-    of the SHA-256 of its identity (``identity_toml``), ``inputs`` the input files it names."""
+    of the SHA-256 of its identity (``cosim.scenario.identity_toml``), ``inputs`` the input files
+    it names."""
     run_id: str
     seed: int
     params: dict
@@ -65,15 +66,6 @@ class RunTask:
 
 
 RANGE_KEYS = {"start", "stop", "step", "num"}
-
-
-def identity_toml(table: dict) -> str:
-    """The text that identifies a resolved scenario table: ``cosim.scenario.identity_toml`` (the
-    table without newly added keys at their defaults) where cosim has it, else its TOML."""
-    return _IDENTITY(table)
-
-
-_IDENTITY = getattr(sc, "identity_toml", sc.to_toml)  # fallback until cosim.scenario.identity_toml
 
 
 def run_id(identity: str) -> str:
@@ -89,7 +81,7 @@ def config_run_id(config: str) -> str:
         table = tomllib.loads(config)
     except tomllib.TOMLDecodeError as err:
         raise ValueError(f"not valid TOML: {err}") from None
-    return run_id(identity_toml(sc.from_table(table, table.get("name", "scenario")).table))
+    return run_id(sc.identity_toml(sc.from_table(table, table.get("name", "scenario")).table))
 
 
 def _number(v) -> bool:
@@ -276,8 +268,7 @@ def tasks(spec: SweepSpec, max_runs: int = MAX_RUNS, quiet: bool = True) -> list
         for seed in spec.seeds:
             # speed trick: the seed changes nothing in the resolution but run.seed (test_grid checks)
             seeded = {**table, "run": {**table["run"], "seed": seed}}
-            config = sc.to_toml(seeded)
-            identity = config if _IDENTITY is sc.to_toml else identity_toml(seeded)
-            out.append(RunTask(run_id(identity), seed, {**spec.fixed, **point}, config, spec.name, _inputs(seeded)))
+            out.append(RunTask(run_id(sc.identity_toml(seeded)), seed, {**spec.fixed, **point}, sc.to_toml(seeded),
+                               spec.name, _inputs(seeded)))
         progress.update(len(out), f"resolving the grid: {len(out):,}/{total:,} runs ")
     return out

@@ -77,10 +77,10 @@ def test_each_point_is_resolved_once_for_all_seeds_and_gives_what_the_plain_rule
                             "grid": {"platoon.n": [4, 6], "vdt.gamma": [2.0, 4.0]}})
     base, name = sc.read_table("long_road")
     for t in tasks(spec):
-        plain = sc.to_toml(sc.from_table(sc.set_values(base, {"transport.kind": "inproc", **t.params,
-                                                              "run.seed": t.seed}), name).table)
-        assert t.config == plain
-        assert t.run_id == hashlib.sha256(plain.encode()).hexdigest()[:16]
+        plain = sc.from_table(sc.set_values(base, {"transport.kind": "inproc", **t.params, "run.seed": t.seed}),
+                              name).table
+        assert t.config == sc.to_toml(plain)
+        assert t.run_id == hashlib.sha256(sc.identity_toml(plain).encode()).hexdigest()[:16]
 
 
 def test_every_seed_is_checked_by_the_scenario_as_the_plain_rule_would():
@@ -119,8 +119,8 @@ def test_the_run_id_of_a_recorded_config_is_its_task_s_even_without_keys_at_thei
 
     task = tasks(spec_from_table({"set": {"run.duration_s": 5}}))[0]
     assert config_run_id(task.config) == task.run_id
-    older = task.config.replace("stop_on_collision = false\n", "").replace("reply_timeout_s = 5.0\n", "")
-    assert older != task.config and config_run_id(older) == task.run_id
+    older = task.config.replace("stop_on_collision = false\n", "").replace("join_timeout_s = 60.0\n", "")
+    assert older.count("\n") == task.config.count("\n") - 2 and config_run_id(older) == task.run_id
     assert config_run_id(task.config.replace("duration_s = 5.0", "duration_s = 6.0")) != task.run_id
     with pytest.raises(ValueError, match="not valid TOML"):
         config_run_id("[run\n")

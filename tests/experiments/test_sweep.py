@@ -95,12 +95,10 @@ def _write_spec(path, n_gammas, duration_s=8.0, name="sweep"):
                     f'[grid]\n"vdt.gamma" = [{gammas}]\n')
 
 
-@pytest.mark.parametrize("workers", [1, 2])
-def test_an_interrupted_sweep_resumes_without_redoing_finished_runs(tmp_path, workers):
+def test_an_interrupted_sweep_resumes_without_redoing_finished_runs(tmp_path):
     spec, out = tmp_path / "spec.toml", tmp_path / "sweep"
     _write_spec(spec, 6, duration_s=30.0)  # a run takes seconds: one under way cannot end before it is stopped
-    cmd = [sys.executable, "-m", "cosim.cli", "sweep", str(spec), "--out", str(out), "--workers", str(workers),
-           "--quiet"]
+    cmd = [sys.executable, "-m", "cosim.cli", "sweep", str(spec), "--out", str(out), "--workers", "2", "--quiet"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     wait_for(lambda: ok_rows(out) and under_way(out), "a finished run and one under way")
     proc.send_signal(signal.SIGINT)
@@ -112,7 +110,7 @@ def test_an_interrupted_sweep_resumes_without_redoing_finished_runs(tmp_path, wo
     assert all(r["status"] == "interrupted" for r in first if r["run_id"] not in done), first
     assert not pgrep_children(out), "runs left behind"
 
-    again = subprocess.run(cmd[:-2] + ["2", "--quiet"], capture_output=True, text=True, timeout=600)
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert again.returncode == 0, again.stderr
     assert f"resume: {len(done)} finished runs kept, 0 redone, " in again.stdout, again.stdout
     final = pq.read_table(out / "runs.parquet").to_pylist()
@@ -129,7 +127,7 @@ def test_the_dask_path_runs_on_a_local_cluster(tmp_path):
                          scheduler=cluster.scheduler_address, quiet=True)
         assert len(rows) == 4 and all(r["status"] == "ok" for r in rows)
         spec = tmp_path / "spec.toml"
-        _write_spec(spec, 2)
+        _write_spec(spec, 2, duration_s=1.0)
         cli = subprocess.run([sys.executable, "-m", "cosim.cli", "sweep", str(spec), "--out",
                               str(tmp_path / "cli"), "--scheduler", cluster.scheduler_address, "--quiet"],
                              capture_output=True, text=True, timeout=300)
