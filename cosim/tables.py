@@ -5,6 +5,7 @@ Every problem is a ``ScenarioError`` of one line: ``<table>.<key> = <value>: <wh
 """
 from __future__ import annotations
 
+import functools
 import math
 import re
 import types
@@ -68,12 +69,18 @@ def _convert(key: str, value, hint):
     return value
 
 
+@functools.cache
+def _hints(cls) -> dict:
+    """The resolved field types of a dataclass (resolving them is most of the cost of ``build``)."""
+    return typing.get_type_hints(cls)
+
+
 def build(cls, prefix: str, table):
     """A dataclass ``cls`` from a TOML table: unknown keys, wrong types and violated
     constraints are ``ScenarioError``s naming ``prefix.key``."""
     table = {} if table is None else table
     check(isinstance(table, dict), prefix, table, "must be a table")
-    hints = typing.get_type_hints(cls)
+    hints = _hints(cls)
     names = [f.name for f in fields(cls) if f.init]
     unknown = sorted(set(table) - set(names))
     if unknown:

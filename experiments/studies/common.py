@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
+from cosim import results
 from cosim.plots import style
 from cosim.report import write_study_report
 from experiments.grid import MAX_RUNS, SweepSpec, check_size, tasks
@@ -65,9 +66,9 @@ def md_table(header: list[str], body: list[list]) -> str:
 
 
 def vehicles_table(out: Path, row: dict) -> dict[str, dict[str, np.ndarray]]:
-    """The vehicles.parquet of one run, per vehicle (front to back)."""
-    cols = {k: np.asarray(v) for k, v in pq.read_table(Path(out) / "runs" / row["run_id"] /
-                                                       "vehicles.parquet").to_pydict().items()}
+    """The vehicles trace of one run (either layout), per vehicle (front to back)."""
+    cols = {k: np.asarray(v) for k, v in results.read_table(Path(out) / "runs" / row["run_id"], "vehicles")
+            .to_pydict().items()}
     order = list(dict.fromkeys(cols["vehicle"].tolist()))
     return {vid: {k: v[cols["vehicle"] == vid] for k, v in cols.items()} for vid in order}
 
