@@ -7,7 +7,6 @@ import tomllib
 from pathlib import Path
 
 import numpy as np
-import pyarrow.parquet as pq
 
 from cosim import results
 from cosim.plots import style
